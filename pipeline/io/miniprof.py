@@ -50,6 +50,7 @@ flange tip at the largest z.
 
 from __future__ import annotations
 
+import io
 import re
 from datetime import datetime
 from pathlib import Path
@@ -139,7 +140,7 @@ def read_miniprof(path):
     fields = _legacy_fields(header_lines) if legacy else _fields(header_lines, path)
     columns = fields.get("ColumnDef", "X,Y")
     xy, line_numbers, written = _points(lines, start, columns, path)
-    if not xy:
+    if len(xy) == 0:
         raise InputError(path, "no profile points after the header")
     expected = _int_field(fields, "XYPoints", path)
     if expected is not None and written < expected:
@@ -268,17 +269,17 @@ def _plain_points(lines, start, ix, iy, needed):
     None when the block is anything else; the line-by-line reader then gives exact messages.
     """
     block = "\n".join(lines)
-    if any(c in block for c in '"%!'):
-        return None
-    numbered = [(i, line.split()) for i, line in enumerate(lines, start + 1) if line.strip()]
-    if not numbered or len({len(v) for _, v in numbered}) != 1 or len(numbered[0][1]) < needed:
+    if not block.strip() or any(c in block for c in '"%!'):
         return None
     try:
-        table = np.array([v for _, v in numbered], dtype=float)
+        # ndmin=2 keeps a one-point file two-dimensional; ragged rows raise ValueError.
+        table = np.loadtxt(io.StringIO(block), dtype=float, comments=None, ndmin=2)
     except ValueError:
         return None
-    points = list(zip(table[:, ix].tolist(), table[:, iy].tolist()))
-    return points, [i for i, _ in numbered], len(points)
+    if table.shape[0] == 0 or table.shape[1] < needed:
+        return None
+    numbers = np.flatnonzero([bool(line.strip()) for line in lines]) + start + 1
+    return table[:, [ix, iy]], numbers, table.shape[0]
 
 
 def _number(text, line_number, path):

@@ -252,28 +252,42 @@ def _strongest_break(tests, a, b):
     return best
 
 
+@lru_cache(maxsize=256)
+def _placement_regressors(lo, hi, m, first, last):
+    """Placement design for a window of points ``lo .. hi`` and candidate gaps ``first ..
+    last`` (all relative to the tested gap): the local quadratic basis q0 (n, 3) and, per
+    kind, the regressors with that quadratic projected out (candidates, n) and their squared
+    norms. They depend on these offsets only, so sections of one gauge share them."""
+    x = (np.arange(lo, hi + 1) - 0.5) / m
+    q0, _ = np.linalg.qr(np.vander(x, 3, increasing=True))
+    plus = np.maximum(x[None, :] - (np.arange(first, last + 1) / m)[:, None], 0.0)
+    design = []
+    for kind, reg in ((KINK, plus), (CURVATURE_JUMP, plus * plus)):
+        reg = reg - (reg @ q0) @ q0.T
+        design.append((kind, reg, np.einsum("cn,cn->c", reg, reg) + 1e-30))
+    for array in (q0, *(a for _, r, n in design for a in (r, n))):
+        array.setflags(write=False)
+    return q0, tuple(design)
+
+
 def _place_break(data, normal, gap, m, reach, a, b):
     """Maximum-likelihood position and kind of a junction within ``reach`` points of ``gap``,
     fitted on the points ``gap-m+1 .. gap+m`` inside ``a .. b-1``."""
     lo, hi = max(a, gap - m + 1), min(b - 1, gap + m)
-    idx = np.arange(lo, hi + 1)
-    cands = np.arange(max(lo + 2, gap - reach), min(hi - 2, gap + reach) + 1)
-    if idx.size < 8 or cands.size == 0:
+    first, last = max(lo + 2, gap - reach), min(hi - 2, gap + reach)
+    if hi - lo + 1 < 8 or last < first:
         return gap, CURVATURE_JUMP
+    q0, design = _placement_regressors(lo - gap, hi - gap, m, first - gap, last - gap)
     nb = normal[:, gap] + normal[:, gap + 1]
     nb = nb / np.hypot(nb[0], nb[1])
-    w = nb[0] * (data[0, idx] - data[0, gap]) + nb[1] * (data[1, idx] - data[1, gap])
-    x = (idx - gap - 0.5) / m
-    q0, _ = np.linalg.qr(np.vander(x, 3, increasing=True))
+    w = nb[0] * (data[0, lo:hi + 1] - data[0, gap]) + nb[1] * (data[1, lo:hi + 1] - data[1, gap])
     w = w - q0 @ (q0.T @ w)
-    plus = np.maximum(x[None, :] - ((cands - gap) / m)[:, None], 0.0)
     best = (-1.0, gap, CURVATURE_JUMP)
-    for kind, reg in ((KINK, plus), (CURVATURE_JUMP, plus * plus)):
-        reg = reg - (reg @ q0) @ q0.T
-        gain = (reg @ w) ** 2 / (np.einsum("cn,cn->c", reg, reg) + 1e-30)
+    for kind, reg, norm in design:
+        gain = (reg @ w) ** 2 / norm
         i = int(np.argmax(gain))
         if gain[i] > best[0]:
-            best = (gain[i], int(cands[i]), kind)
+            best = (gain[i], first + i, kind)
     return best[1], best[2]
 
 
@@ -313,10 +327,38 @@ def find_breaks(data, normal, sigma, spacing):
     return gaps, np.array([breaks[g] for g in gaps], dtype=int)
 
 
-def _curvature(f, spacing):
-    d1 = np.gradient(f, axis=1) / spacing
-    d2 = np.gradient(d1, axis=1) / spacing
-    return (d1[0] * d2[1] - d1[1] * d2[0]) / np.maximum(np.hypot(d1[0], d1[1]) ** 3, 1e-12)
+def _piece_curvature(f, edges, spacing):
+    """|Curvature| (1/mm) of the curve ``f`` (2, n) within each piece ``edges[k] ..
+    edges[k+1]-1`` on its own (central differences inside, one-sided at the piece's ends, as
+    :func:`numpy.gradient` of each piece); 0 on pieces of fewer than 3 points."""
+    first, last = edges[:-1], edges[1:] - 1
+    long_enough = last - first >= 2
+    first, last = first[long_enough], last[long_enough]
+
+    def gradient(g):
+        d = np.empty_like(g)
+        d[:, 1:-1] = (g[:, 2:] - g[:, :-2]) / 2.0
+        d[:, first] = g[:, first + 1] - g[:, first]
+        d[:, last] = g[:, last] - g[:, last - 1]
+        return d
+
+    d1 = gradient(f) / spacing
+    d2 = gradient(d1) / spacing
+    kappa = np.abs((d1[0] * d2[1] - d1[1] * d2[0]) / np.maximum(np.hypot(d1[0], d1[1]) ** 3, 1e-12))
+    kappa[~np.repeat(long_enough, np.diff(edges))] = 0.0
+    return kappa
+
+
+def _mirrored_pieces(edges, pad):
+    """Point indices of every piece ``edges[k] .. edges[k+1]-1`` extended by ``pad`` mirrored
+    points at both ends (the 'reflect' mode of :mod:`scipy.ndimage`), one after the other,
+    and the positions of the pieces' own points in them: a filter of half-width up to
+    ``pad`` over the extended indices then treats every piece as if it were alone."""
+    parts = [np.pad(np.arange(a, b), pad, mode="symmetric") for a, b in zip(edges[:-1], edges[1:])]
+    starts = np.cumsum([0] + [p.size for p in parts[:-1]])
+    own = np.concatenate([start + pad + np.arange(b - a)
+                          for start, a, b in zip(starts, edges[:-1], edges[1:])])
+    return np.concatenate(parts), own
 
 
 def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
@@ -351,23 +393,21 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     for b in breaks:
         cut[max(0, b - 2):b + 1] = True
     edges = np.concatenate(([0], breaks + 1, [n]))
-    pieces = [(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
     # Local radius from a pilot fit of each piece; the window is cut where an arc is tight.
     fit = whittaker(data, np.where(cut, 0.0, penalty(min(PILOT_WINDOW_MM, h_noise), s)))
-    kappa = np.zeros(n)
-    h = np.empty(n)
     reach = max(1, int(round(0.5 * h_noise / s)))
     smooth = max(1, int(round(1.0 / s)))
     tolerance = ARC_BIAS_SHARE * sigma * _NOISE_AT_WINDOW * np.sqrt(40 * s / h_noise)
-    for a, b in pieces:
-        if b - a >= 3:
-            kappa[a:b] = np.abs(_curvature(fit[:, a:b], s))
-        kmax = maximum_filter1d(kappa[a:b], 2 * reach + 1)
-        with np.errstate(divide="ignore"):
-            h_arc = (tolerance / (ARC_BIAS_COEFFICIENT * kmax**3)) ** 0.25
-        h_piece = np.clip(np.minimum(h_noise, h_arc), WINDOW_MIN_MM, None)
-        h[a:b] = np.exp(uniform_filter1d(np.log(h_piece), 2 * smooth + 1))
+    kappa = _piece_curvature(fit, edges, s)
+    extended, own = _mirrored_pieces(edges, reach)
+    kmax = maximum_filter1d(kappa[extended], 2 * reach + 1)[own]
+    with np.errstate(divide="ignore"):
+        h_arc = (tolerance / (ARC_BIAS_COEFFICIENT * kmax**3)) ** 0.25
+    log_h = np.log(np.clip(np.minimum(h_noise, h_arc), WINDOW_MIN_MM, None))
+    # Piece by piece: the penalty amplifies rounding, so the running mean is kept as it was.
+    h = np.exp(np.concatenate([uniform_filter1d(log_h[a:b], 2 * smooth + 1)
+                               for a, b in zip(edges[:-1], edges[1:])]))
     lam = np.where(cut, 0.0, penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s))
 
     near = max(1, int(round(2.0 / s)))

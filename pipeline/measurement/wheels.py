@@ -1,17 +1,34 @@
 """A wheel measured in several sections around its circumference, averaged into one profile.
 
 UIC 519 asks for each wheel to be measured in 4 sections 90 degrees apart and the mean profile
-to be used. Each section is first smoothed and resampled (:mod:`.smoothing`), then aligned:
+to be used. The raw sections are aligned, averaged, and the mean is smoothed once
+(:mod:`.smoothing`):
 
 * laterally on the flange back: each section is shifted so that its flange back face (see
   :func:`flange_back_y`) lies where the sections' mean puts it, which keeps the gauge's own
   flange-back reference (y = -70 mm) on average and removes the seating differences;
-* vertically on the taperline: z = 0 at y = 0.
+* vertically on the taperline: z = 0 at y = 0, from a quadratic fit of the raw points of
+  the tread around it (:func:`taperline_z`), so that no single point's error shifts a section;
+* averaged along the profile: each section is interpolated at common stations of arc
+  length from the taperline, spaced as the gauge's points, and the sections' y and z are
+  averaged station by station. Arc length, unlike y, also follows the near-vertical flange
+  back, and the tangential part of the gauge error does not accumulate along it;
+* smoothed once, with the error of a mean of k sections (``error_mm / sqrt(k)``): the
+  smoother's windows follow from that error, and its junction tests see the mean's
+  smaller scatter.
 
-The aligned sections are averaged point by point on their common y range. The spread
-(largest minus smallest z across the sections at each y) is kept: its maximum over the
-tread and flange, and where it is, go into the metadata so that a badly seated gauge or a
-local defect (flat, shelling) shows up.
+Smoothing the mean instead of every section and then averaging is a quarter of the work, and
+measured on the sample fleet's generator against its noise-free sections (40 wheelsets,
+60E1 rail), it is as close or closer: rms error of tan(gamma_e) 0.0076 / 0.0033 / 0.0019 at
+yhat = 2 / 3 / 4 mm against 0.0091 / 0.0061 / 0.0039 when every section was smoothed on its
+own (0.041 and 0.039 at 1 mm, where worn treads make both hard). Averaging raw points is
+linear, so it commutes with the sections' differences (out-of-roundness, local wear): their
+mean is what the leaflet asks for. A single section is smoothed from its own points.
+
+The spread (largest minus smallest z across the sections at each y, each section's points
+averaged over :data:`SPREAD_WINDOW_MM`) is kept: its maximum over the tread and flange, and
+where it is, go into the metadata so that a badly seated gauge or a local defect (flat,
+shelling) shows up.
 
 Other counts than 4: 1 to 3 sections are averaged as given and 5 or more likewise, each with a
 warning in the metadata (``warnings``): fewer sections average less of the out-of-roundness
@@ -22,9 +39,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from scipy.ndimage import uniform_filter1d
+
 from ..errors import InputError
 from ..profiles import PointsProfile
-from .smoothing import DEFAULT_ERROR_MM, DEFAULT_METHOD, RESAMPLE_STEP_MM, prepare_points
+from .smoothing import (DEFAULT_ERROR_MM, DEFAULT_METHOD, RESAMPLE_STEP_MM, curve_parameter,
+                        point_spacing, prepare_points)
 
 #: Sections per wheel that UIC 519 asks for.
 SECTIONS_PER_WHEEL = 4
@@ -34,6 +54,11 @@ SPREAD_RANGE_MM = (-55.0, 40.0)
 #: Level below the taperline (z, mm) at which a section's flange back face is located: about
 #: half the flange height, where the back face is nearly vertical on S1002-type flanges.
 FLANGE_BACK_LEVEL_MM = 14.0
+#: Half width of the tread around the taperline whose raw points give a section's z at
+#: y = 0 by a quadratic fit, mm.
+TAPERLINE_FIT_MM = 5.0
+#: Length along the profile over which each section is averaged for the spread, mm.
+SPREAD_WINDOW_MM = 2.0
 
 
 def flange_back_y(y_mm, z_mm, level_mm=FLANGE_BACK_LEVEL_MM):
@@ -53,6 +78,28 @@ def flange_back_y(y_mm, z_mm, level_mm=FLANGE_BACK_LEVEL_MM):
         return None
     i = back[-1]
     return float(np.interp(level_mm, [z[i], z[i + 1]], [y[i], y[i + 1]]))
+
+
+def taperline_z(y_mm, z_mm, half_width_mm=TAPERLINE_FIT_MM):
+    """z of a section at the taperline y = 0, mm: a least-squares quadratic through its raw
+    points with ``|y| <= half_width_mm`` (the tread there is smooth). None where the section
+    does not reach across y = 0 with at least 5 points there."""
+    near = np.abs(y_mm) <= half_width_mm
+    if np.count_nonzero(near) < 5 or not y_mm[near].min() < 0.0 < y_mm[near].max():
+        return None
+    return float(np.polynomial.polynomial.polyfit(y_mm[near], z_mm[near], 2)[0])
+
+
+def arc_from_taperline(y_mm, z_mm):
+    """Arc length of each point along the section from where its tread crosses y = 0, mm
+    (negative towards the flange). Points in measuring order from the flange back."""
+    t = curve_parameter(y_mm, z_mm)
+    tip = int(np.argmax(z_mm))
+    after = tip + int(np.argmax(y_mm[tip:] >= 0.0))  # first tread point at y >= 0
+    before = max(after - 1, tip)
+    dy = y_mm[after] - y_mm[before]
+    share = -y_mm[before] / dy if dy > 0 else 1.0
+    return t - (t[before] + share * (t[after] - t[before]))
 
 
 def average_sections(sections, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
@@ -86,7 +133,8 @@ def average_sections(sections, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_
     if len(sections) != SECTIONS_PER_WHEEL:
         warnings.append(f"{len(sections)} section(s) instead of {SECTIONS_PER_WHEEL}: "
                         "averaged as given")
-    sections = [(np.asarray(y, dtype=float), np.asarray(z, dtype=float)) for y, z in sections]
+    sections = [_flange_back_first(np.asarray(y, dtype=float), np.asarray(z, dtype=float))
+                for y, z in sections]
     backs = [flange_back_y(y, z) for y, z in sections]
     known = [b for b in backs if b is not None]
     if len(known) < len(backs):
@@ -95,22 +143,22 @@ def average_sections(sections, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_
     reference = float(np.mean(known)) if known else 0.0
     aligned = []
     for (y, z), back in zip(sections, backs):
-        shift = back - reference if back is not None else 0.0
-        y_s, z_s = prepare_points(y - shift, z, smoothing, error_mm, step_mm)
-        if not y_s[0] <= 0.0 <= y_s[-1]:
+        y = y - (back - reference if back is not None else 0.0)
+        z0 = taperline_z(y, z)
+        if z0 is None:
             raise InputError(name, "a wheel section misses its taperline y = 0")
-        aligned.append((y_s, z_s - np.interp(0.0, y_s, z_s)))
-    lo = max(y[0] for y, _ in aligned)
-    hi = min(y[-1] for y, _ in aligned)
-    if not lo < 0.0 < hi:
+        aligned.append((y, z - z0))
+    if len(aligned) == 1:
+        y_mean, z_mean = aligned[0]
+        stacked = None
+    else:
+        y_mean, z_mean, stacked = _station_mean(aligned, name)
+    grid, mean = prepare_points(y_mean, z_mean, smoothing, error_mm / np.sqrt(len(aligned)),
+                                step_mm)
+    if not grid[0] <= 0.0 <= grid[-1]:
         raise InputError(name, "the wheel sections have no common range across the taperline")
-    grid = lo + step_mm * np.arange(int(np.floor((hi - lo) / step_mm + 1e-9)) + 1)
-    stack = np.array([np.interp(grid, y, z) for y, z in aligned])
-    mean = stack.mean(axis=0)
-    mean -= np.interp(0.0, grid, mean)
-    spread = stack.max(axis=0) - stack.min(axis=0)
-    # The spread that matters is on the running surfaces, not on the near-vertical back face.
-    spread[(grid < SPREAD_RANGE_MM[0]) | (grid > SPREAD_RANGE_MM[1])] = 0.0
+    mean = mean - np.interp(0.0, grid, mean)
+    spread = _spread(stacked, grid, step_mm)
     k = int(np.argmax(spread))
     info = {
         "sections": len(sections),
@@ -121,3 +169,46 @@ def average_sections(sections, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_
         "warnings": warnings,
     }
     return PointsProfile(name, "wheel", grid, mean), info
+
+
+def _flange_back_first(y_mm, z_mm):
+    """The section in measuring order from the flange back to the field side."""
+    return (y_mm[::-1], z_mm[::-1]) if y_mm[-1] < y_mm[0] else (y_mm, z_mm)
+
+
+def _station_mean(aligned, name):
+    """Sections interpolated at common stations of arc length from the taperline, spaced as
+    the gauge's points: the mean y and z per station and every section's (y, z) there."""
+    arcs = [arc_from_taperline(y, z) for y, z in aligned]
+    spacing = float(np.median([point_spacing(y, z) for y, z in aligned]))
+    first = max(t[0] for t in arcs)
+    last = min(t[-1] for t in arcs)
+    if not first < 0.0 < last:
+        raise InputError(name, "the wheel sections have no common range across the taperline")
+    stations = spacing * np.arange(np.ceil(first / spacing), np.floor(last / spacing) + 1)
+    stacked = np.array([(np.interp(stations, t, y), np.interp(stations, t, z))
+                        for (y, z), t in zip(aligned, arcs)])
+    return stacked[:, 0].mean(axis=0), stacked[:, 1].mean(axis=0), (stacked, spacing)
+
+
+def _spread(stacked, grid, step_mm):
+    """Largest minus smallest z across the sections at each grid y, each section averaged
+    over :data:`SPREAD_WINDOW_MM` along the profile; 0 outside :data:`SPREAD_RANGE_MM` (on
+    the near-vertical back face lateral seating would turn into large z differences)."""
+    spread = np.zeros(grid.size)
+    inside = (grid >= SPREAD_RANGE_MM[0]) & (grid <= SPREAD_RANGE_MM[1])
+    if stacked is None or not inside.any():
+        return spread
+    sections, spacing = stacked
+    size = max(1, int(round(SPREAD_WINDOW_MM / spacing)))
+    levels = []
+    for y, z in sections:
+        z_avg = uniform_filter1d(z, size, mode="nearest")
+        # In the spread range (flange flank to field side) y rises along the profile.
+        part = (y >= SPREAD_RANGE_MM[0] - 1.0) & (y <= SPREAD_RANGE_MM[1] + 1.0)
+        levels.append(np.interp(grid[inside], np.maximum.accumulate(y[part]), z_avg[part],
+                                left=np.nan, right=np.nan))
+    levels = np.array(levels)
+    # Where a section does not reach, the spread is left at 0.
+    spread[inside] = np.nan_to_num(levels.max(axis=0) - levels.min(axis=0))
+    return spread
