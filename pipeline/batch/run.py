@@ -16,9 +16,11 @@ to the address of a running ``dask.distributed`` scheduler the same run goes to 
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
@@ -62,25 +64,49 @@ def _chunks(items, size):
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
-def _compute(tasks, scheduler, progress):
-    """Run dask ``tasks`` on the local process pool or a distributed cluster."""
-    if not tasks:
-        return []
-    if scheduler:
-        from distributed import Client, progress as show
+class _Workers:
+    """Where a run's dask tasks go: one process pool on this machine for the whole run (its
+    workers import the package once), or the ``dask.distributed`` cluster at ``scheduler``."""
 
-        with Client(scheduler) as client:
-            futures = client.compute(tasks)
+    def __init__(self, scheduler):
+        self.scheduler = scheduler
+        self._pool = self._client = None
+
+    def __enter__(self):
+        if self.scheduler:
+            from distributed import Client
+
+            self._client = Client(self.scheduler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._client is not None:
+            self._client.close()
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def compute(self, tasks, progress=False):
+        """Results of the dask ``tasks``, in order; a progress bar if ``progress``."""
+        if not tasks:
+            return []
+        if self._client is not None:
+            from distributed import progress as show
+
+            futures = self._client.compute(tasks)
             if progress:
                 show(futures)
-            return client.gather(futures)
-    workers = max(1, min(len(tasks), os.cpu_count() or 1))
-    if progress:
-        from dask.diagnostics import ProgressBar
+            return self._client.gather(futures)
+        if self._pool is None:
+            context = multiprocessing.get_context(dask.config.get("multiprocessing.context",
+                                                                  "spawn"))
+            self._pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1,
+                                             mp_context=context)
+        if progress:
+            from dask.diagnostics import ProgressBar
 
-        with ProgressBar(out=sys.stderr):
-            return list(dask.compute(*tasks, scheduler="processes", num_workers=workers))
-    return list(dask.compute(*tasks, scheduler="processes", num_workers=workers))
+            with ProgressBar(out=sys.stderr):
+                return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+        return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
 
 
 def run_job(config, out_dir, scheduler=None, progress=False):
@@ -95,11 +121,11 @@ def run_job(config, out_dir, scheduler=None, progress=False):
     InputError
         Another run is writing to ``out_dir``, or it holds another configuration's results.
     """
-    with OutputStore(out_dir).locked():
-        return _run(config, out_dir, scheduler, progress)
+    with OutputStore(out_dir).locked(), _Workers(scheduler) as workers:
+        return _run(config, out_dir, scheduler, workers, progress)
 
 
-def _run(config, out_dir, scheduler, progress):
+def _run(config, out_dir, scheduler, workers, progress):
     start = time.perf_counter()
     started_at = datetime.now(timezone.utc).replace(tzinfo=None)
     run_id = new_run_id()
@@ -110,9 +136,9 @@ def _run(config, out_dir, scheduler, progress):
     done = store.processed(runs)
 
     files = discover(config.inputs)
-    indexed = [row for chunk in _compute([dask.delayed(_index_chunk)(c)
-                                          for c in _chunks(files, FILES_PER_TASK)],
-                                         scheduler, False) for row in chunk]
+    indexed = [row for chunk in workers.compute([dask.delayed(_index_chunk)(c)
+                                                 for c in _chunks(files, FILES_PER_TASK)])
+               for row in chunk]
     rejects, records = [], []
     for path, checksum, file_records, reason in indexed:
         if reason is not None:
@@ -139,8 +165,8 @@ def _run(config, out_dir, scheduler, progress):
         by_partition.setdefault(unit.partition, []).append(unit)
     chunks = [c for part in sorted(by_partition)
               for c in _chunks(by_partition[part], config.units_per_task)]
-    results = _compute([dask.delayed(task)(run_id, i, c, config, str(out_dir))
-                        for i, c in enumerate(chunks)], scheduler, progress)
+    results = workers.compute([dask.delayed(task)(run_id, i, c, config, str(out_dir))
+                               for i, c in enumerate(chunks)], progress)
 
     processed = [c for r in results for c in r["processed"]]
     rejects += [x for r in results for x in r["rejects"]]
