@@ -1,7 +1,7 @@
 """The work of one task: a chunk of units of one partition, computed and staged as Parquet.
 
-A task reads its units' files again, computes every pair for every load case, and writes one
-file per table into the run's staging folder. It returns only counts, checksums and
+A task takes its units' points from the indexing tasks' points files, computes every pair
+for every load case, and writes one file per table into the run's staging folder. It returns only counts, checksums and
 rejects, so the driver never holds the results.
 """
 
@@ -19,7 +19,7 @@ from ..measurement import load_profile, measured_profile
 from ..measurement.rails import rail_geometry
 from ..measurement.wheels import average_sections
 from ..profiles.wear import wear_parameters
-from .inputs import read_profiles
+from .inputs import record_points
 from .store import OutputStore
 
 AMPLITUDES_MM = (1, 2, 3, 4, 5, 6)
@@ -91,14 +91,9 @@ def _curve_rows(tables, partition, keys, table, curve):
     tables.add(("delta_r", "delta_r_curves"), partition, {**keys, **table.columns()})
 
 
-def _read(records, cache):
-    out = []
-    for r in records:
-        if r.path not in cache:
-            cache.clear()
-            cache[r.path] = read_profiles(r.path)
-        out.append(cache[r.path][r.index])
-    return out
+def _read(records, loaded):
+    """``[(points, metadata), ...]`` of the unit's profiles; the metadata are the record's keys."""
+    return [(record_points(r, loaded), {**dict(r.keys), "source": r.path}) for r in records]
 
 
 def _task(run_id, task_id, units, out_dir, compute_unit):

@@ -1,8 +1,11 @@
 """Input discovery: the profile files under a run's inputs, their checksums and keys.
 
 Only what grouping needs is kept of each profile (an :class:`InputRecord` of a few hundred
-bytes); the points are read again by the task that computes the profile's unit, so the
-driver's memory does not grow with the points of the archive.
+bytes). The points stay with the workers: each indexing task, which has read and checked
+its files anyway, leaves their points in one ``.npz`` file in the run's staging folder
+(:func:`index_files`), and the task that computes a unit takes its profiles' points from
+there instead of parsing the files a second time. The driver's memory does not grow with
+the points of the archive, and a killed run's scratch files go with its staging folder.
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import InputError
 from ..io import READERS, read_parquet_profiles, read_profile
@@ -24,12 +29,15 @@ PARQUET_SUFFIXES = (".parquet", ".pq")
 
 @dataclass(frozen=True)
 class InputRecord:
-    """One profile of one input file."""
+    """One profile of one input file; ``points_file`` and ``slot`` say where its points were
+    left by the indexing task (None: read the file again)."""
 
     path: str
     checksum: str
     index: int
     keys: tuple
+    points_file: str | None = None
+    slot: int = 0
 
     def get(self, key, default=None):
         return dict(self.keys).get(key, default)
@@ -78,16 +86,49 @@ def read_profiles(path):
 
 
 def index_file(path):
-    """``(checksum, records, reject)`` of one file; ``reject`` is a reason or None."""
+    """``(checksum, records, reject, points)`` of one file; ``reject`` is a reason or None,
+    ``points`` the arrays of its profiles."""
     checksum = file_checksum(path)
     try:
         profiles = read_profiles(path)
     except InputError as err:
-        return checksum, [], err.problem
+        return checksum, [], err.problem, []
     records = [InputRecord(str(path), checksum, i,
                            tuple((k, metadata.get(k)) for k in KEYS if metadata.get(k) is not None))
                for i, (_, metadata) in enumerate(profiles)]
-    return checksum, records, None
+    return checksum, records, None, [points for points, _ in profiles]
+
+
+def index_files(paths, points_file):
+    """Index ``paths``: ``[(path, checksum, records, reject), ...]``; the points of their
+    profiles are written to ``points_file`` (``.npz``) and the records point there."""
+    rows, arrays = [], []
+    for path in paths:
+        checksum, records, reject, points = index_file(path)
+        slot = len(arrays)
+        records = [InputRecord(r.path, r.checksum, r.index, r.keys, str(points_file), slot + i)
+                   for i, r in enumerate(records)]
+        arrays.extend(points)
+        rows.append((str(path), checksum, records, reject))
+    if arrays:
+        Path(points_file).parent.mkdir(parents=True, exist_ok=True)
+        offsets = np.cumsum([0] + [a.shape[0] for a in arrays])
+        np.savez(points_file, points=np.concatenate(arrays), offsets=offsets)
+    return rows
+
+
+def record_points(record, loaded):
+    """The points of ``record``: from its indexing task's points file (kept in ``loaded``,
+    a dict the caller keeps per task), else read from the input file again."""
+    if record.points_file is None:
+        return read_profiles(record.path)[record.index][0]
+    if record.points_file not in loaded:
+        if len(loaded) > 4:  # a task's units come from a few neighbouring index chunks
+            loaded.clear()
+        with np.load(record.points_file) as stored:
+            loaded[record.points_file] = (stored["points"], stored["offsets"])
+    points, offsets = loaded[record.points_file]
+    return points[offsets[record.slot]:offsets[record.slot + 1]]
 
 
 def read_reject_key(path, checksum):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,7 +30,7 @@ import numpy as np
 
 from .. import __version__
 from .compute import fleet_task, survey_task
-from .inputs import discover, index_file, read_reject_key
+from .inputs import discover, index_files, read_reject_key
 from .sections import write_sections
 from .store import OutputStore, new_run_id
 from .units import rail_units, wheelset_units
@@ -56,8 +57,6 @@ class RunSummary:
                 f"{self.seconds:.1f} s")
 
 
-def _index_chunk(paths):
-    return [(str(p),) + index_file(p) for p in paths]
 
 
 def _chunks(items, size):
@@ -136,8 +135,10 @@ def _run(config, out_dir, scheduler, workers, progress):
     done = store.processed(runs)
 
     files = discover(config.inputs)
-    indexed = [row for chunk in workers.compute([dask.delayed(_index_chunk)(c)
-                                                 for c in _chunks(files, FILES_PER_TASK)])
+    scratch = store.scratch(run_id)
+    indexed = [row for chunk in workers.compute(
+        [dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
+         for i, c in enumerate(_chunks(files, FILES_PER_TASK))])
                for row in chunk]
     rejects, records = [], []
     for path, checksum, file_records, reason in indexed:
@@ -167,6 +168,7 @@ def _run(config, out_dir, scheduler, workers, progress):
               for c in _chunks(by_partition[part], config.units_per_task)]
     results = workers.compute([dask.delayed(task)(run_id, i, c, config, str(out_dir))
                                for i, c in enumerate(chunks)], progress)
+    shutil.rmtree(scratch, ignore_errors=True)  # the points files have served
 
     processed = [c for r in results for c in r["processed"]]
     rejects += [x for r in results for x in r["rejects"]]
@@ -179,6 +181,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     summary = RunSummary(run_id, len(files), len(new), pairs, rejects,
                          time.perf_counter() - start, recovered)
     if not new and not rejects:
+        store.discard(run_id)
         if config.job == "survey":
             write_sections(store, config)  # repairs a run killed after its commit
         return summary  # nothing new: the output folder stays as it was

@@ -5,6 +5,7 @@ Layout under the output folder ``DIR``::
     DIR/<table>/<key>=<value>/<key>=<value>/part-<run>-<task>.parquet   the datasets
     DIR/runs/part-<run>.parquet                                          one row per committed run
     DIR/_staging/<run>/...                                               a run's files before commit
+    DIR/_staging/<run>/_scratch/...                                      its temporary files
 
 A run writes every file into its staging folder first. When all its work is done it writes
 ``_staging/<run>/COMMIT`` (atomically: a temporary file renamed), then moves each staged file
@@ -155,6 +156,16 @@ class OutputStore:
         if keys:
             folder = folder / partition_path(keys)
         return folder / name
+
+    def scratch(self, run_id):
+        """Folder for a run's temporary files (not published; removed with the staging)."""
+        return self.staging_root / run_id / "_scratch"
+
+    def discard(self, run_id):
+        """Remove what ``run_id`` staged (a run that has nothing to commit)."""
+        shutil.rmtree(self.staging_root / run_id, ignore_errors=True)
+        if self.staging_root.is_dir() and not any(self.staging_root.iterdir()):
+            self.staging_root.rmdir()
 
     def stage_table(self, run_id, table, schema, keys, name, columns):
         """Validate ``columns`` against ``schema`` and write them to the staging folder."""
