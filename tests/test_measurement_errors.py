@@ -83,7 +83,9 @@ def test_a_seed_repeats_a_run_exactly():
 def test_per_profile_measuring_keeps_a_symmetric_wheelset_symmetric():
     # Case 4 (wheel I on both sides, published 0.000 up to yhat = 1.7 mm, band to 0.010):
     # one measurement used on both sides keeps delta-r odd, so its flat zero survives a z
-    # grid; measured per wheel, the two grid offsets differ and lift tan gamma_e at 1 mm.
+    # grid. Measured per wheel, the two grid offsets differ; least squares on the snapped
+    # points kept each flat tread on its own grid level (tan gamma_e 0.0105 and more at
+    # 1 mm), the interval fit takes the level from the tangent R120 arc on both wheels.
     case = cases()[3]
     grid = me.ErrorModel.parse("grid-z-wheel")
     seed = me.run_seed(4, grid, 0.05, 0.1, 0)
@@ -91,7 +93,8 @@ def test_per_profile_measuring_keeps_a_symmetric_wheelset_symmetric():
     apart = me.run_once(case, grid, 0.05, 0.1, seed, measuring="per-wheel")
     small = shared.result.yhat_mm <= 1.5
     assert np.all(shared.result.tan_gamma_e[small] < 0.001)
-    assert apart.result.tan_gamma_e[0] > 0.0105
+    assert apart.passed
+    assert apart.result.tan_gamma_e[0] < 0.005
     with pytest.raises(ValueError, match="measuring must be one of"):
         me.run_once(case, grid, 0.05, 0.1, seed, measuring="twice")
 

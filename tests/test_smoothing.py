@@ -4,8 +4,8 @@
 import numpy as np
 import pytest
 
-from pipeline.measurement.smoothing import (DEFAULT_METHOD, SMOOTHERS, prepare_points,
-                                            smooth_adaptive)
+from pipeline.measurement.smoothing import (DEFAULT_METHOD, SMOOTHERS, detect_grid,
+                                            prepare_points, smooth_adaptive)
 from pipeline.profiles import AnalyticProfile, builtin_profile, line
 from pipeline.validation.measurement_errors import apply_errors, noise_free, sample_along_arc
 
@@ -101,3 +101,38 @@ def test_noise_free_path_reproduces_the_benchmark():
     assert len(table) == 9
     assert table["max_deviation"].max() <= 0.005
     assert (table["inside_narrow"] == table["points"]).all()
+
+
+def test_grid_is_found_from_the_points_alone():
+    profile = builtin_profile("uic519-I")
+    y, z = sample_along_arc(profile, 0.1, 0.037)
+    for g in (0.05, 0.01):
+        gy, gz = apply_errors(y, z, "grid", "yz", g, np.random.default_rng(1))
+        assert detect_grid(gy) == pytest.approx(g, rel=1e-6)
+        assert detect_grid(gz) == pytest.approx(g, rel=1e-6)
+    ry, rz = apply_errors(y, z, "random", "yz", 0.025, np.random.default_rng(1))
+    assert detect_grid(ry) == 0.0 and detect_grid(rz) == 0.0
+    assert detect_grid(z) == 0.0  # exact points lie on no lattice
+    assert detect_grid(np.arange(-70.0, 65.0, 0.1)) == 0.0  # a sampling step, not a grid
+
+
+def test_snapped_flat_tread_takes_its_level_from_the_tangent_arc():
+    # Wheel I: R120 arc to y = 5, tangent to a flat tread (z = -0.1042) up to y = 30.
+    # A 0.05 mm grid in y and z puts the whole flat on one level, up to 25 micrometres
+    # off; the interval fit takes its height from the arc's crossings of the grid
+    # midlines. Height of the tread at the contact (y = 10 .. 18) against the taperline.
+    profile = builtin_profile("uic519-I")
+    tread = np.linspace(10.0, 18.0, 9)
+    errors, least_squares = [], []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        y, z = sample_along_arc(profile, 0.1, rng.uniform(0.0, 0.1))
+        y, z = apply_errors(y, z, "grid", "yz", 0.05, rng)
+        g, zg = prepare_points(y, z, "adaptive", 0.025)
+        e = np.interp(tread, g, zg) - np.interp(0.0, g, zg) - (profile.z_mm(tread) - profile.z_mm(0.0))
+        errors.append(np.abs(e).max())
+        _, _, info = smooth_adaptive(y, z, 0.025, details=True)
+        assert info["grid_mm"] == pytest.approx([0.05, 0.05], rel=1e-6)
+        least_squares.append(np.abs(z[(y > 10) & (y < 18)] - profile.z_mm(y[(y > 10) & (y < 18)])).max())
+    assert max(errors) < 0.005
+    assert max(least_squares) > 0.015  # what the snapped points alone say

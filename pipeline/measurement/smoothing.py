@@ -69,6 +69,31 @@ method finds those junctions in the data and smooths hard between them:
    biased z by 4 micrometres; next to a tight arc a misplaced tangent costs more than
    the join saves.
 
+5. A digitising grid. Where the points of a coordinate lie on a lattice (differences are
+   integer multiples of one resolution g, :func:`detect_grid`; found from the data, no
+   offset needed) and g / 2 is at least half the error told, each point is taken as the
+   interval ``q +/- g/2`` it was snapped from, not as a noisy value
+   (:func:`fit_within_grid`). Least squares keeps a flat stretch on its grid level, up to
+   g / 2 from its true height, because every point there carries the same error; wheel
+   I's flat tread (case 4) then sits up to 25 micrometres off against its taperline on
+   the R120 arc, independently on the two wheels, and 9 micrometres between them already
+   lift tan(gamma_e) at yhat = 1 mm above 0.010. The intervals keep what the grid says:
+   where the snapped value changes, the curve crosses the midline between two levels. The
+   fit minimises the squared distances from the intervals (zero inside) with the same
+   penalty, cuts and joins, so a piece on one level takes its level from the neighbour it
+   is joined to (the arc, fixed by its crossings) and is kept horizontal. Measured on
+   wheel I with a 0.05 mm grid in y and z, points 0.1 mm apart, 8 seeds: the flat tread
+   relative to the taperline 1.3-3.5 micrometres off (least squares: 4-22), the same sign
+   on every seed, so delta-r hardly sees it. Random errors leave no lattice, and a fine
+   one (an export's rounding) is below the error told: neither changes the fit. Tried and
+   dropped: a pull of weight 1e-3 towards the snapped value inside the interval (the flat
+   bent towards its grid level; case 4 passed 18 of 20 runs at best); joining a
+   one-level piece with a continuous tangent (a junction 0.1 mm off tilts wheel I's flat
+   by 8e-4); re-testing every junction on the intervals (drops real curvature jumps; case
+   5 fell to 13 of 20). Left open: around the vertex of an arc the snapped points stay on
+   one level and their error follows the arc, which the junction tests can read as a
+   curvature jump (rail A's R80 vertex at y = 14.3, where case 1 has its contact).
+
 The smoothing strength follows from the device's error (``error_mm``, the bound of a
 uniform error, standard deviation ``error_mm / sqrt(3)``; for a digitising grid of
 resolution g use g / 2) and from the point spacing; nothing else is tuned per profile.
@@ -133,6 +158,19 @@ DENSIFY_PER_MM = 100
 #: Smallest standard deviation the tests work with, mm (keeps error 0 well defined).
 SIGMA_FLOOR_MM = 2e-4
 
+#: Two values closer than this are equal for :func:`detect_grid`, mm.
+GRID_TOLERANCE_MM = 1e-6
+#: A detected grid is used where half its resolution is at least this share of the error
+#: told (a finer grid, e.g. the rounding of an export, is part of the random error).
+GRID_SHARE = 0.5
+#: Weight of a snapped value inside its interval (:func:`fit_within_grid`).
+GRID_INSIDE_WEIGHT = 1e-4
+#: A piece between junctions whose points lie on one grid level to this share carries no
+#: shape: it is taken as horizontal, at the level of its joined neighbour.
+GRID_LEVEL_SHARE = 0.9
+#: Largest number of Newton steps of :func:`fit_within_grid`.
+GRID_ITERATIONS = 30
+
 # Equivalent window H (mm) of the third-difference Whittaker smoother with penalty lam on
 # points s apart: lam = (H / (4 s))**6 matches the noise of a local quadratic fit over +/-H.
 _WINDOW_TO_PENALTY = 4.0 ** -6
@@ -170,8 +208,8 @@ def penalty(window_mm, spacing_mm):
     return (np.asarray(window_mm) / spacing_mm) ** 6 * _WINDOW_TO_PENALTY
 
 
-def whittaker(data, lam, joins=(), join_kinds=()):
-    """Whittaker smoother: minimise ``|d - f|^2 + sum_j lam_j (third difference_j f)^2``.
+def whittaker(data, lam, joins=(), join_kinds=(), weights=None, slope=None):
+    """Whittaker smoother: minimise ``sum_i w_i (d_i - f_i)^2 + sum_j lam_j (third difference_j f)^2``.
 
     Parameters
     ----------
@@ -182,15 +220,26 @@ def whittaker(data, lam, joins=(), join_kinds=()):
     joins, join_kinds : sequence of int
         Gaps (between points b and b+1) where the decoupled pieces are joined again:
         continuous, and for :data:`CURVATURE_JUMP` also with a continuous tangent.
+    weights : ndarray, shape (n,), optional
+        Weight w_i of each point (default 1).
+    slope : ndarray, shape (n - 1,), optional
+        A further penalty of each first difference (points j, j+1), which prefers a
+        constant where it is set.
     """
     c, n = data.shape
     lam = np.broadcast_to(np.asarray(lam, dtype=float), (n - 3,))
     band = 5 if len(joins) else 3
     ab = np.zeros((band + 1, n))
-    ab[band] = 1.0
+    ab[band] = 1.0 if weights is None else weights
+    if weights is not None:
+        data = data * weights
     for k in range(4):
         for a in range(4 - k):
             ab[band - k, a + k:a + k + n - 3] += lam * (_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k])
+    if slope is not None:
+        ab[band, :-1] += slope
+        ab[band, 1:] += slope
+        ab[band - 1, 1:] -= slope
     weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
     for b, kind in zip(joins, join_kinds):
         start = b - 2
@@ -313,6 +362,137 @@ def find_breaks(data, normal, sigma, spacing):
     return gaps, np.array([breaks[g] for g in gaps], dtype=int)
 
 
+# ----------------------------------------------------------------------------------------
+# A digitising grid: the points as intervals, not as noisy values.
+
+def detect_grid(values, tolerance_mm=GRID_TOLERANCE_MM, max_divisor=8):
+    """Resolution of the lattice ``offset + g k`` the values lie on, mm; 0 if there is none.
+
+    The differences between the values are integer multiples of g (to ``tolerance_mm``), so
+    g is found from the data alone, without knowing the offset: the smallest non-zero
+    difference, or a fraction 1/m of it (m up to ``max_divisor``) if that is what makes
+    every difference an integer multiple. Values with random errors give 0, and so do
+    values at one fixed step (a profile exported at a constant y spacing).
+    """
+    v = np.asarray(values, dtype=float)
+    d = np.abs(np.diff(v))
+    d = d[d > tolerance_mm]
+    if d.size < 10:
+        return 0.0
+    smallest = float(d.min())
+    for m in range(1, max_divisor + 1):
+        g = smallest / m
+        if g < 10 * tolerance_mm:
+            break
+        if np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm):
+            # Equal steps and no repeated value: a sampling step (points exported at a
+            # fixed y spacing), not a grid the values were snapped to.
+            if d.size == v.size - 1 and np.unique(np.round(d / g)).size == 1:
+                return 0.0
+            return g
+    return 0.0
+
+
+def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=(),
+                    inside_weight=GRID_INSIDE_WEIGHT, iterations=GRID_ITERATIONS,
+                    level_pieces=True):
+    """Whittaker fit of points snapped to a grid, the points taken as intervals.
+
+    A point snapped to the value q says only that the true value lies in
+    ``q - g/2 .. q + g/2``; least squares on q instead treats the snapping error as noise,
+    and that fails where it is not: on a flat stretch every point carries the same error
+    (up to g/2) and the fit keeps it. The information of a grid sits where the snapped
+    value changes (the curve crosses the midline between two levels there), which the
+    intervals of the two points either side express exactly. The fit minimises
+
+    ``sum_i dist(f_i, [q_i - g/2, q_i + g/2])^2 + w sum_i (f_i - q_i)^2 + penalty``,
+
+    with the penalty, cuts and joins of the least-squares fit, so a flat stretch takes
+    the level its joined neighbour (a tangent arc) gives it instead of its snapped one. The
+    small weight ``w`` only decides what nothing else does (the curvature of a stretch that
+    lies inside one interval). Solved by Newton steps on the set of points outside their
+    interval (each step one banded solve), starting from ``fit``.
+
+    Parameters
+    ----------
+    data : ndarray, shape (c, n)
+        Snapped points (rows y and z), mm.
+    fit : ndarray, shape (c, n)
+        The least-squares fit, mm; rows whose resolution is 0 are returned as they are.
+    resolution : sequence of float
+        Grid resolution g of each row, mm (0: no grid).
+    lam, joins, join_kinds
+        As for :func:`whittaker`.
+    breaks : sequence of int
+        All junctions (gaps), which delimit the pieces.
+    inside_weight : float
+        Weight w of the snapped value inside its interval.
+    iterations : int
+        Largest number of Newton steps.
+    level_pieces : bool
+        Treat pieces whose points lie on one level (:data:`GRID_LEVEL_SHARE`) as carrying
+        no shape: such a piece is kept horizontal by a first-difference penalty, joined to
+        its neighbours by value only (a tangent join would hand it the slope of the arc at
+        a junction placed only to a few tenths of a mm), and, where it hangs on a piece with
+        shape, its snapped values get no weight. Its level is then the neighbour's, as for
+        wheel I's flat tread at the end of the R120 arc.
+    """
+    out = np.array(fit, dtype=float)
+    n = out.shape[1]
+    joins = np.asarray(joins, dtype=int)
+    edges = np.concatenate(([0], np.asarray(breaks, dtype=int) + 1, [n]))
+    for c, g in enumerate(resolution):
+        if g <= 0:
+            continue
+        q = data[c]
+        lo, hi = q - 0.5 * g, q + 0.5 * g
+        slope = np.zeros(n - 1)
+        inside = np.full(n, inside_weight)
+        kinds = np.array(join_kinds, dtype=int)
+        if level_pieces:
+            _level_pieces(q, edges, lam, joins, kinds, slope, inside)
+        f = out[c]
+        active = None
+        for _ in range(iterations):
+            above, below = f > hi, f < lo
+            state = np.concatenate((above, below))
+            if active is not None and np.array_equal(state, active):
+                break
+            active = state
+            edge = np.where(above, hi, lo)
+            outside = above | below
+            weights = np.where(outside, 1.0 + inside, inside)
+            target = np.where(outside, (edge + inside * q) / (1.0 + inside), q)
+            f = whittaker(target[None, :], lam, joins, kinds, weights=weights, slope=slope)[0]
+        out[c] = f
+    return out
+
+
+def _level_pieces(q, edges, lam, joins, kinds, slope, inside):
+    """Set up the pieces whose snapped values ``q`` lie on one level (in place): a slope
+    penalty keeps them horizontal, their joins keep only the value, and where such pieces
+    hang by joins on a piece with shape, their snapped values get no weight, so their level
+    is the neighbour's."""
+    n = q.size
+    level = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        _, counts = np.unique(q[a:b], return_counts=True)
+        level.append(b - a >= 4 and counts.max() >= GRID_LEVEL_SHARE * (b - a))
+    # Connected groups of pieces (through joins); a group anchored by a shaped piece.
+    group = np.arange(len(level))
+    for k in range(len(level) - 1):
+        if np.isin(edges[k + 1] - 1, joins):
+            group[group == group[k + 1]] = group[k]
+    anchored = {group[k] for k in range(len(level)) if not level[k]}
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        if not level[k]:
+            continue
+        slope[a:b - 1] = lam[min(a, n - 4):max(a + 1, b - 3)].max(initial=1.0)
+        kinds[np.isin(joins, (a - 1, b - 1))] = KINK
+        if group[k] in anchored:
+            inside[a:b] = 0.0
+
+
 def _curvature(f, spacing):
     d1 = np.gradient(f, axis=1) / spacing
     d2 = np.gradient(d1, axis=1) / spacing
@@ -374,9 +554,13 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
             and kappa[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
     f = whittaker(data, lam, breaks[join], kinds[join])
+    grid = [detect_grid(row) for row in data]
+    grid = [g if 0.5 * g >= GRID_SHARE * error_mm else 0.0 for g in grid]
+    if any(grid):  # a digitising grid: the points are intervals, not noisy values
+        f = fit_within_grid(data, f, grid, lam, breaks, breaks[join], kinds[join])
     if details:
         return f[0], f[1], {"breaks": breaks, "kinds": kinds, "window_mm": h,
-                            "radius_mm": 1.0 / np.maximum(kappa, 1e-12)}
+                            "radius_mm": 1.0 / np.maximum(kappa, 1e-12), "grid_mm": grid}
     return f[0], f[1]
 
 

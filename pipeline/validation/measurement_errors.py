@@ -15,7 +15,7 @@ measuring order, starting at a random fraction of a spacing. Two ways of measuri
 
 * ``per-wheel`` (default): every one of the four profiles (right and left wheel, right and
   left rail) is a measurement of its own, as when a real wheelset is measured wheel by
-  wheel. A random left/right asymmetry is then part of what is validated; it is what makes
+  wheel. A random left/right asymmetry is then part of what is validated; it is what made
   case 4 fail under a z grid (below).
 * ``per-profile`` (the benchmark's own structure): each profile a case names is
   measured once and used wherever the case uses it, so wheel A of case 1 is one measured
@@ -36,7 +36,9 @@ Error models (:class:`ErrorModel`), each applied to the wheels only, the rails o
   is bounded by g / 2 but is not random: on a flat stretch every point carries the same
   error.
 
-The smoothing is told the gauge's error: a for ``random``, g / 2 for ``grid``.
+The smoothing is told the gauge's error: a for ``random``, g / 2 for ``grid``. It is not
+told that there is a grid: it finds the lattice in the points themselves, as it would in a
+real gauge's export (:func:`~pipeline.measurement.smoothing.detect_grid`).
 
 Runs. At least 20 runs per case, model, level and spacing, each with a recorded seed:
 :func:`run_once` with the same arguments and seed repeats a run exactly. A run passes when
@@ -46,8 +48,15 @@ pass when every run of every case passes.
 
 Reading the results: an offset of the rolling radius of about 9 micrometres between the
 wheels already lifts tan(gamma_e) of case 4 (wheel I, flat tread) above its 0.010 limit at
-yhat = 1 mm, and a z grid shifts a flat tread by up to g / 2 with no trace in the points,
-so no smoothing can bring case 4 through a z grid much coarser than 0.01 mm.
+yhat = 1 mm, and a z grid puts the whole flat tread on one level, up to g / 2 off. Least
+squares on the snapped points kept that offset (grid-yz-both 0.05 mm, per wheel: case 4
+passed 7 of 20 runs). The flat's height is not lost, though: it is tangent to the R120 arc
+at y = 5, and the arc's crossings of the grid midlines fix the arc. Fitting the points as
+intervals (:func:`~pipeline.measurement.smoothing.fit_within_grid`) brings case 4 through
+20 of 20 runs; grid-yz-both 0.05 mm at spacing 0.1 passes 178 of 180 per wheel (case 1
+run 8, a spurious junction at the R80 vertex of the rail, tan(gamma_e) 0.074 at yhat =
+1 mm; case 7 run 18, its contact jump 0.2 mm early, at yhat = 4.8 mm) and 178 of 180 per
+profile (case 1).
 """
 
 from __future__ import annotations
