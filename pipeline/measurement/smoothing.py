@@ -168,6 +168,9 @@ GRID_INSIDE_WEIGHT = 1e-4
 #: A piece between junctions whose points lie on one grid level to this share carries no
 #: shape: it is taken as horizontal, at the level of its joined neighbour.
 GRID_LEVEL_SHARE = 0.9
+#: The Newton steps of :func:`fit_within_grid` stop once no more than this many points
+#: enter or leave their interval (a few points at interval edges can swap for ever).
+GRID_SETTLED_POINTS = 2
 #: Largest number of Newton steps of :func:`fit_within_grid`.
 GRID_ITERATIONS = 30
 
@@ -456,7 +459,7 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
         for _ in range(iterations):
             above, below = f > hi, f < lo
             state = np.concatenate((above, below))
-            if active is not None and np.array_equal(state, active):
+            if active is not None and np.count_nonzero(state != active) <= GRID_SETTLED_POINTS:
                 break
             active = state
             edge = np.where(above, hi, lo)

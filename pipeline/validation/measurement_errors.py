@@ -55,8 +55,8 @@ at y = 5, and the arc's crossings of the grid midlines fix the arc. Fitting the 
 intervals (:func:`~pipeline.measurement.smoothing.fit_within_grid`) brings case 4 through
 20 of 20 runs; grid-yz-both 0.05 mm at spacing 0.1 passes 178 of 180 per wheel (case 1
 run 8, a spurious junction at the R80 vertex of the rail, tan(gamma_e) 0.074 at yhat =
-1 mm; case 7 run 18, its contact jump 0.2 mm early, at yhat = 4.8 mm) and 178 of 180 per
-profile (case 1).
+1 mm; case 7 run 18, its contact jump early: 0.347 at yhat = 4.9 mm against 0.340) and
+178 of 180 per profile (case 1 runs 8 and 19, which least squares failed too).
 """
 
 from __future__ import annotations
