@@ -278,7 +278,10 @@ def _plain_points(lines, start, ix, iy, needed):
         return None
     if table.shape[0] == 0 or table.shape[1] < needed:
         return None
-    numbers = np.flatnonzero([bool(line.strip()) for line in lines]) + start + 1
+    if table.shape[0] == len(lines):  # no blank lines: row k is line start + k + 1
+        numbers = np.arange(start + 1, start + 1 + len(lines))
+    else:
+        numbers = np.flatnonzero([bool(line.strip()) for line in lines]) + start + 1
     return table[:, [ix, iy]], numbers, table.shape[0]
 
 
