@@ -79,7 +79,7 @@ def to_arrow(table, columns):
         values = columns[field.name]
         mask = None
         if pa.types.is_timestamp(field.type):
-            values = pd.to_datetime(pd.Series(values, dtype=object)).astype("datetime64[us]")
+            values = _timestamps(values)
         elif pa.types.is_floating(field.type):
             values = np.asarray(values, dtype=float)
             mask = ~np.isfinite(values)
@@ -88,6 +88,14 @@ def to_arrow(table, columns):
             raise ValueError(f"{table}: column {field.name!r} has {array.null_count} nulls")
         arrays.append(array)
     return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _timestamps(values):
+    """Microsecond timestamps from datetime64 values, datetimes or ISO 8601 text; None is NaT."""
+    try:
+        return np.asarray(values, dtype="datetime64[us]")
+    except (TypeError, ValueError):
+        return pd.to_datetime(pd.Series(values, dtype=object)).astype("datetime64[us]")
 
 
 _UMASK = os.umask(0)

@@ -69,21 +69,27 @@ class _Tables:
         self.rows = defaultdict(lambda: defaultdict(list))
 
     def add(self, table, partition, columns):
+        """Add rows: array values are columns, scalars repeat over the arrays' length."""
         bucket = self.rows[(table, partition)]
-        n = None
+        n = next((len(v) for v in columns.values() if np.ndim(v)), 1)
         for k, v in columns.items():
-            if np.ndim(v):
-                n = len(v)
-        for k, v in columns.items():
-            bucket[k].extend(v if np.ndim(v) else [v] * (n or 1))
+            bucket[k].append(v if np.ndim(v) else [v] * n)
 
     def stage(self, store, run_id, task_id):
         written = 0
         for (table, partition), columns in self.rows.items():
             name = f"part-{run_id}-{task_id:05d}.parquet"
-            store.stage_table(run_id, table[0], table[1], dict(partition), name, columns)
+            store.stage_table(run_id, table[0], table[1], dict(partition), name,
+                              {k: _joined(chunks) for k, chunks in columns.items()})
             written += 1
         return written
+
+
+def _joined(chunks):
+    """One column from the chunks :meth:`_Tables.add` collected."""
+    if all(isinstance(c, np.ndarray) for c in chunks):
+        return np.concatenate(chunks)
+    return [value for chunk in chunks for value in chunk]
 
 
 def _curve_rows(tables, partition, keys, table, curve):

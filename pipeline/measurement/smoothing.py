@@ -532,16 +532,15 @@ def _piece_curvature(f, edges, spacing):
     return kappa
 
 
-def _mirrored_pieces(edges, pad):
-    """Point indices of every piece ``edges[k] .. edges[k+1]-1`` extended by ``pad`` mirrored
-    points at both ends (the 'reflect' mode of :mod:`scipy.ndimage`), one after the other,
-    and the positions of the pieces' own points in them: a filter of half-width up to
-    ``pad`` over the extended indices then treats every piece as if it were alone."""
-    parts = [np.pad(np.arange(a, b), pad, mode="symmetric") for a, b in zip(edges[:-1], edges[1:])]
-    starts = np.cumsum([0] + [p.size for p in parts[:-1]])
-    own = np.concatenate([start + pad + np.arange(b - a)
-                          for start, a, b in zip(starts, edges[:-1], edges[1:])])
-    return np.concatenate(parts), own
+def _piece_max(values, edges, reach):
+    """Largest of ``values`` within ``reach`` points, each piece ``edges[k] .. edges[k+1]-1``
+    on its own: the pieces are laid out with ``reach`` points of -inf between them, so one
+    sliding maximum serves all of them."""
+    piece = np.repeat(np.arange(edges.size - 1), np.diff(edges))
+    at = np.arange(values.size) + reach * (piece + 1)
+    spread_out = np.full(values.size + reach * edges.size, -np.inf)
+    spread_out[at] = values
+    return maximum_filter1d(spread_out, 2 * reach + 1)[at]
 
 
 def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
@@ -583,8 +582,7 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     smooth = max(1, int(round(1.0 / s)))
     tolerance = ARC_BIAS_SHARE * sigma * _NOISE_AT_WINDOW * np.sqrt(40 * s / h_noise)
     kappa = _piece_curvature(fit, edges, s)
-    extended, own = _mirrored_pieces(edges, reach)
-    kmax = maximum_filter1d(kappa[extended], 2 * reach + 1)[own]
+    kmax = _piece_max(kappa, edges, reach)
     with np.errstate(divide="ignore"):
         h_arc = (tolerance / (ARC_BIAS_COEFFICIENT * kmax**3)) ** 0.25
     log_h = np.log(np.clip(np.minimum(h_noise, h_arc), WINDOW_MIN_MM, None))

@@ -212,6 +212,11 @@ class PointsProfile(Profile):
         out = self._curve(np.asarray(y_mm, dtype=float), derivative)
         return out if np.ndim(out) else float(out)
 
+    @cached_property
+    def spline(self):
+        """The profile's own spline: a spline of its dense samples would only copy it."""
+        return self._curve
+
 
 def _strictly_increasing(y):
     """Mask keeping the points where y grows past every earlier point (drops overhangs)."""
