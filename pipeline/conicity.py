@@ -221,6 +221,8 @@ def _turning_points(f, yhat):
     energy = lo + np.nan_to_num(share, nan=0.5) * (hi - lo)
     for _ in range(8):
         a, b, w = width(energy, cell_a, cell_b)
+        if np.all(np.abs(w - 2 * yhat)[reachable] <= 1e-12):
+            break  # converged (Newton's steps are quadratic): more would change nothing
         too_wide = w > 2 * yhat
         hi = np.where(too_wide, energy, hi)
         lo = np.where(too_wide, lo, energy)
@@ -229,7 +231,8 @@ def _turning_points(f, yhat):
             newton = energy - (w - 2 * yhat) / dw
         inside = np.isfinite(newton) & (newton > lo) & (newton < hi)
         energy = np.where(inside, newton, 0.5 * (lo + hi))
-    a, b, w = width(energy, cell_a, cell_b)
+    else:
+        a, b, w = width(energy, cell_a, cell_b)
     exists = reachable & (np.abs(w - 2 * yhat) <= 1e-3)
     jumped = np.flatnonzero(reachable & ~exists)  # rare: only these need the slower check
     exists[jumped] = _shallow_jump(f, lo[jumped], hi[jumped], energy[jumped], yhat[jumped])
