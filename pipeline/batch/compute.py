@@ -21,6 +21,7 @@ from ..measurement.wheels import average_sections
 from ..profiles.wear import wear_parameters
 from .inputs import record_points
 from .store import OutputStore
+from .units import with_records
 
 AMPLITUDES_MM = (1, 2, 3, 4, 5, 6)
 #: Spacing of the stored averaged wheel profiles, mm.
@@ -124,8 +125,10 @@ def _task(run_id, task_id, units, out_dir, compute_unit):
     return {"processed": done, "rejects": rejects, "pairs": pairs}
 
 
-def fleet_task(run_id, task_id, units, config, out_dir):
-    """Compute the wheelsets of ``units`` on the configured rail for every load case."""
+def fleet_task(run_id, task_id, units, records, config, out_dir):
+    """Compute the wheelsets of ``units`` (their profiles: the ``records`` table) on the
+    configured rail for every load case."""
+    units = with_records(units, records)
     rail_right = _profile(config.rail_right, "rail", config.smoothing, config.error_mm)
     rail_left = _profile(config.rail_left, "rail", config.smoothing, config.error_mm)
     return _task(run_id, task_id, units, out_dir, lambda unit, tables, cache: _fleet_unit(
@@ -189,8 +192,10 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     return pairs
 
 
-def survey_task(run_id, task_id, units, config, out_dir):
-    """Compute the rail cross-sections of ``units`` with every reference wheelset."""
+def survey_task(run_id, task_id, units, records, config, out_dir):
+    """Compute the rail cross-sections of ``units`` (their profiles: the ``records`` table)
+    with every reference wheelset."""
+    units = with_records(units, records)
     references = [(spec, _profile(spec.right, "wheel", config.smoothing, config.error_mm),
                    _profile(spec.left, "wheel", config.smoothing, config.error_mm))
                   for spec in config.reference_wheelsets]

@@ -1,7 +1,10 @@
 """Input discovery: the profile files under a run's inputs, their checksums and keys.
 
-Only what grouping needs is kept of each profile (an :class:`InputRecord` of a few hundred
-bytes). The points stay with the workers: each indexing task, which has read and checked
+The driver holds the index of the archive as two Arrow tables (:func:`index_files`): the
+files (path, checksum, why unreadable) and the profiles' records (path, checksum, position,
+the metadata keys of :data:`KEYS`), a few hundred bytes a profile in columnar buffers
+rather than Python objects; tasks turn their own slice back into :class:`InputRecord`
+objects (:func:`records_of`). The points stay with the workers: each indexing task, which has read and checked
 its files anyway, leaves their points in one ``.npz`` file in the run's staging folder
 (:func:`index_files`), and the task that computes a unit takes its profiles' points from
 there instead of parsing the files a second time. The driver's memory does not grow with
@@ -15,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from ..errors import InputError
 from ..io import READERS, read_parquet_profiles, read_profile
@@ -25,6 +29,18 @@ KEYS = ("kind", "side", "fleet", "vehicle", "axle", "wheel_id", "section_index",
         "section", "rail", "flange_height_mm", "flange_thickness_mm", "qr_mm")
 
 PARQUET_SUFFIXES = (".parquet", ".pq")
+#: Keys held as numbers; the others are text.
+FLOAT_KEYS = ("mileage_km", "diameter_taperline_mm", "chainage_m", "flange_height_mm",
+              "flange_thickness_mm", "qr_mm")
+#: Arrow schemas of the index tables.
+FILES_SCHEMA = pa.schema([("path", pa.string()), ("checksum", pa.string()),
+                          ("reject", pa.string())])
+RECORDS_SCHEMA = pa.schema([("path", pa.string()), ("checksum", pa.string()),
+                            ("index", pa.int32()), ("points_file", pa.string()),
+                            ("slot", pa.int32())]
+                           + [(k, pa.float64() if k in FLOAT_KEYS
+                               else pa.int64() if k == "section_index" else pa.string())
+                              for k in KEYS])
 
 
 @dataclass(frozen=True)
@@ -100,21 +116,51 @@ def index_file(path):
 
 
 def index_files(paths, points_file):
-    """Index ``paths``: ``[(path, checksum, records, reject), ...]``; the points of their
-    profiles are written to ``points_file`` (``.npz``) and the records point there."""
-    rows, arrays = [], []
+    """Index ``paths``: ``(files, records)`` as Arrow tables (:data:`FILES_SCHEMA`,
+    :data:`RECORDS_SCHEMA`). The points of the profiles are written to ``points_file``
+    (``.npz``), which the records name with their slot in it."""
+    files = {name: [] for name in FILES_SCHEMA.names}
+    records = {name: [] for name in RECORDS_SCHEMA.names}
+    arrays = []
     for path in paths:
-        checksum, records, reject, points = index_file(path)
-        slot = len(arrays)
-        records = [InputRecord(r.path, r.checksum, r.index, r.keys, str(points_file), slot + i)
-                   for i, r in enumerate(records)]
-        arrays.extend(points)
-        rows.append((str(path), checksum, records, reject))
+        checksum, found, reject, points = index_file(path)
+        for name, value in zip(FILES_SCHEMA.names, (str(path), checksum, reject)):
+            files[name].append(value)
+        for r in found:
+            keys = dict(r.keys)
+            for name, value in (("path", r.path), ("checksum", r.checksum), ("index", r.index),
+                                ("points_file", str(points_file)), ("slot", len(arrays))):
+                records[name].append(value)
+            for k in KEYS:
+                records[k].append(_typed_key(k, keys.get(k)))
+            arrays.append(points[r.index])
     if arrays:
         Path(points_file).parent.mkdir(parents=True, exist_ok=True)
         offsets = np.cumsum([0] + [a.shape[0] for a in arrays])
         np.savez(points_file, points=np.concatenate(arrays), offsets=offsets)
-    return rows
+    return (pa.Table.from_pydict(files, schema=FILES_SCHEMA),
+            pa.Table.from_pydict(records, schema=RECORDS_SCHEMA))
+
+
+def _typed_key(key, value):
+    if value is None:
+        return None
+    if key in FLOAT_KEYS:
+        return float(value)
+    if key == "section_index":
+        return int(value)
+    return str(value)
+
+
+def records_of(table):
+    """The :class:`InputRecord` of every row of a records table (a task's slice)."""
+    columns = table.to_pydict()
+    return [InputRecord(path, checksum, index,
+                        tuple((k, columns[k][i]) for k in KEYS if columns[k][i] is not None),
+                        points_file, slot)
+            for i, (path, checksum, index, points_file, slot) in enumerate(zip(
+                columns["path"], columns["checksum"], columns["index"],
+                columns["points_file"], columns["slot"]))]
 
 
 def record_points(record, loaded):
@@ -134,11 +180,3 @@ def record_points(record, loaded):
 def read_reject_key(path, checksum):
     """Key of an unreadable file: its place and its content (two empty files are two rejects)."""
     return hashlib.sha256(f"{path}\0{checksum}".encode()).hexdigest()
-
-
-def unit_checksum(records):
-    """Checksum of a unit of work: its profiles' file checksums and positions."""
-    digest = hashlib.sha256()
-    for r in sorted(records, key=lambda r: (r.checksum, r.index)):
-        digest.update(f"{r.checksum}:{r.index};".encode())
-    return digest.hexdigest()

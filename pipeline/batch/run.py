@@ -27,13 +27,15 @@ from datetime import datetime, timezone
 
 import dask
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from .. import __version__
 from .compute import fleet_task, survey_task
-from .inputs import discover, index_files, read_reject_key
+from .inputs import FILES_SCHEMA, RECORDS_SCHEMA, discover, index_files, read_reject_key
 from .sections import write_sections
 from .store import OutputStore, new_run_id
-from .units import rail_units, wheelset_units
+from .units import rail_units, unit_files, wheelset_units
 
 #: Files per indexing task.
 FILES_PER_TASK = 64
@@ -134,21 +136,22 @@ def _run(config, out_dir, scheduler, workers, progress):
     store.check_config(config.checksum, config.path, runs)
     done = store.processed(runs)
 
-    files = discover(config.inputs)
+    files = [str(p) for p in discover(config.inputs)]
     scratch = store.scratch(run_id)
-    indexed = [row for chunk in workers.compute(
-        [dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
-         for i, c in enumerate(_chunks(files, FILES_PER_TASK))])
-               for row in chunk]
-    rejects, records = [], []
-    for path, checksum, file_records, reason in indexed:
-        if reason is not None:
-            key = read_reject_key(path, checksum)
-            if key not in done:
-                rejects.append({"input": path, "checksum": key, "reason": reason,
-                                "stage": "read"})
-        else:
-            records.extend(file_records)
+    indexed = workers.compute([dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
+                               for i, c in enumerate(_chunks(files, FILES_PER_TASK))])
+    inputs = len(files)
+    del files  # the index tables hold the paths from here on
+    file_index = pa.concat_tables([f for f, _ in indexed] or [FILES_SCHEMA.empty_table()])
+    records = pa.concat_tables([r for _, r in indexed] or [RECORDS_SCHEMA.empty_table()])
+    del indexed
+    rejects = []
+    unreadable = file_index.filter(pc.is_valid(file_index.column("reject")))
+    for path, checksum, reason in zip(*(unreadable.column(k).to_pylist()
+                                        for k in ("path", "checksum", "reject"))):
+        key = read_reject_key(path, checksum)
+        if key not in done:
+            rejects.append({"input": path, "checksum": key, "reason": reason, "stage": "read"})
 
     if config.job == "fleet":
         units, unit_rejects = wheelset_units(records)
@@ -156,9 +159,10 @@ def _run(config, out_dir, scheduler, workers, progress):
         units, unit_rejects = rail_units(records, config.section_length_m)
     for r in unit_rejects:
         if r.checksum not in done:
-            rejects.append({"input": "; ".join(sorted({x.path for x in r.records})),
+            rejects.append({"input": "; ".join(unit_files(records, r.rows)),
                             "checksum": r.checksum, "reason": r.reason, "stage": "compute"})
     new = [u for u in units if u.checksum not in done]
+    del units
 
     task = fleet_task if config.job == "fleet" else survey_task
     by_partition = {}
@@ -166,10 +170,14 @@ def _run(config, out_dir, scheduler, workers, progress):
         by_partition.setdefault(unit.partition, []).append(unit)
     chunks = [c for part in sorted(by_partition)
               for c in _chunks(by_partition[part], config.units_per_task)]
-    results = workers.compute([dask.delayed(task)(run_id, i, c, config, str(out_dir))
-                               for i, c in enumerate(chunks)], progress)
+    # Each task gets only its units' rows of the records table.
+    tasks = [dask.delayed(task)(run_id, i, c, records.take([r for u in c for r in u.rows]),
+                                config, str(out_dir))
+             for i, c in enumerate(chunks)]
+    del records, by_partition, chunks
+    results = workers.compute(tasks, progress)
+    del tasks
     shutil.rmtree(scratch, ignore_errors=True)  # the points files have served
-
     processed = [c for r in results for c in r["processed"]]
     rejects += [x for r in results for x in r["rejects"]]
     pairs = sum(r["pairs"] for r in results)
@@ -178,23 +186,23 @@ def _run(config, out_dir, scheduler, workers, progress):
                           {"run_id": [run_id] * len(rejects),
                            **{k: [x[k] for x in rejects] for k in ("input", "checksum",
                                                                    "reason", "stage")}})
-    summary = RunSummary(run_id, len(files), len(new), pairs, rejects,
+    summary = RunSummary(run_id, inputs, len(new), pairs, rejects,
                          time.perf_counter() - start, recovered)
     if not new and not rejects:
         store.discard(run_id)
         if config.job == "survey":
             write_sections(store, config)  # repairs a run killed after its commit
         return summary  # nothing new: the output folder stays as it was
-    checksums = {path: checksum for path, checksum, _, _ in indexed}
     store.commit(run_id, {
         "run_id": run_id, "job": config.job, "started_at": np.datetime64(started_at, "us"),
         "finished_at": np.datetime64(datetime.now(timezone.utc).replace(tzinfo=None), "us"),
         "config_path": str(config.path), "config_checksum": config.checksum,
         "config_text": config.text, "code_version": __version__,
         "scheduler": scheduler or "local processes",
-        "inputs": len(files), "new_units": len(new), "pairs": pairs, "rejects": len(rejects),
+        "inputs": inputs, "new_units": len(new), "pairs": pairs, "rejects": len(rejects),
         "seconds": summary.seconds,
-        "input_paths": list(checksums), "input_checksums": list(checksums.values()),
+        "input_paths": file_index.column("path").to_pylist(),
+        "input_checksums": file_index.column("checksum").to_pylist(),
         "processed_checksums": processed,
         "rejected_checksums": [x["checksum"] for x in rejects],
     })

@@ -1,24 +1,36 @@
 """Units of work: measured profiles grouped into wheelsets (fleet runs) or rail cross-sections
 (surveys), with the partition each belongs to.
+
+Grouping works on the index's records table (:data:`~.inputs.RECORDS_SCHEMA`) through the
+integer codes of its key columns, so that the driver holds no Python object per profile; a
+unit names its profiles by their rows in that table.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections import defaultdict
 from dataclasses import dataclass
 
-from .inputs import unit_checksum
+import numpy as np
+import pyarrow.compute as pc
+
+from ..errors import InputError
+from .inputs import records_of
 
 
 @dataclass(frozen=True)
 class Unit:
     """Profiles computed together: the sections of one wheelset's two wheels, or the rail
-    profile(s) of one chainage. ``partition`` is the hive partition of its rows."""
+    profile(s) of one chainage. ``rows`` are its profiles' rows in the records table (in the
+    driver), ``records`` its :class:`~.inputs.InputRecord` objects (in a task).
+    ``partition`` is the hive partition of its rows."""
 
     key: tuple
-    records: tuple
     partition: tuple
     checksum: str
+    rows: tuple = ()
+    records: tuple = ()
 
     @property
     def files(self):
@@ -27,85 +39,150 @@ class Unit:
 
 @dataclass(frozen=True)
 class UnitReject:
-    """Profiles that make no unit, with the reason."""
+    """Profiles that make no unit (rows of the records table), with the reason."""
 
-    records: tuple
+    rows: tuple
     checksum: str
     reason: str
 
 
-def _day(record):
-    measured = record.get("measured_at")
-    return str(measured)[:10] if measured else ""
+def unit_checksum(table, rows):
+    """Checksum of a unit of work: its profiles' file checksums and positions."""
+    checksums = table.column("checksum").take(list(rows)).to_pylist()
+    positions = table.column("index").take(list(rows)).to_pylist()
+    digest = hashlib.sha256()
+    for checksum, index in sorted(zip(checksums, positions)):
+        digest.update(f"{checksum}:{index};".encode())
+    return digest.hexdigest()
 
 
-def wheelset_units(records):
+def unit_files(table, rows):
+    """The input files of ``rows``, sorted."""
+    return sorted(set(table.column("path").take(list(rows)).to_pylist()))
+
+
+def with_records(units, table):
+    """``units`` (rows into ``table``) with their records, for a task; ``table`` is the
+    task's slice of the records table, which holds exactly the units' rows in order."""
+    records = records_of(table)
+    out, start = [], 0
+    for unit in units:
+        n = len(unit.rows)
+        out.append(Unit(unit.key, unit.partition, unit.checksum,
+                        records=tuple(records[start:start + n])))
+        start += n
+    return out
+
+
+def _codes(table, column):
+    """Integer codes of a column (-1 for null) and the values they stand for."""
+    encoded = pc.dictionary_encode(table.column(column)).combine_chunks()
+    codes = encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False)
+    return codes, encoded.dictionary.to_pylist()
+
+
+def _day_codes(table):
+    """Codes of the measurement day (the first 10 characters of ``measured_at``)."""
+    day = pc.utf8_slice_codeunits(table.column("measured_at"), 0, 10)
+    encoded = pc.dictionary_encode(day).combine_chunks()
+    return encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False), \
+        encoded.dictionary.to_pylist()
+
+
+def _value(codes, values, row):
+    code = codes[row]
+    return values[code] if code >= 0 else None
+
+
+def wheelset_units(table):
     """Group wheel profiles into wheelset measurements: fleet, vehicle, axle and day.
 
     Every profile of a wheel measured on one day is one of its sections; a wheelset needs
     both sides. Partition: ``fleet`` and ``month`` (YYYY-MM) of the measurement.
     """
+    columns = {k: _codes(table, k) for k in ("kind", "fleet", "vehicle", "axle", "side")}
+    day_codes, days = _day_codes(table)
+    kind_codes, kinds = columns["kind"]
+    wheel = kinds.index("wheel") if "wheel" in kinds else -2
     groups = defaultdict(list)
     rejects = []
-    for r in records:
-        if r.get("kind") != "wheel":
-            rejects.append(UnitReject((r,), unit_checksum([r]),
-                                      f"a {r.get('kind')} profile among the wheels of a fleet run"))
+    for row in range(table.num_rows):
+        if kind_codes[row] != wheel:
+            rejects.append(UnitReject((row,), unit_checksum(table, [row]),
+                                      f"a {_value(kind_codes, kinds, row)} profile among the "
+                                      "wheels of a fleet run"))
             continue
-        missing = [k for k in ("fleet", "vehicle", "axle", "side") if not r.get(k)]
+        missing = [k for k in ("fleet", "vehicle", "axle", "side") if columns[k][0][row] < 0
+                   or not columns[k][1][columns[k][0][row]]]
         if missing:
-            rejects.append(UnitReject((r,), unit_checksum([r]), "no " + ", ".join(missing) +
+            rejects.append(UnitReject((row,), unit_checksum(table, [row]), "no " +
+                                      ", ".join(missing) +
                                       " in the file: cannot place it on a wheelset"))
             continue
-        groups[(r.get("fleet"), r.get("vehicle"), r.get("axle"), _day(r))].append(r)
+        groups[tuple(int(columns[k][0][row]) for k in ("fleet", "vehicle", "axle"))
+               + (int(day_codes[row]),)].append(row)
+    side_codes, sides = columns["side"]
+    decoded = []
+    for codes, members in groups.items():
+        key = tuple(columns[k][1][c] for k, c in zip(("fleet", "vehicle", "axle"), codes[:3]))
+        decoded.append((key + (days[codes[3]] if codes[3] >= 0 else "",), members))
     units = []
-    for key, members in sorted(groups.items()):
-        sides = {r.get("side") for r in members}
-        checksum = unit_checksum(members)
-        if sides != {"right", "left"}:
+    for key, members in sorted(decoded):
+        present = {sides[side_codes[r]] for r in members}
+        checksum = unit_checksum(table, members)
+        if present != {"right", "left"}:
             rejects.append(UnitReject(tuple(members), checksum,
                                       f"wheelset {'/'.join(map(str, key))} has only its "
-                                      f"{'/'.join(sorted(sides))} wheel"))
+                                      f"{'/'.join(sorted(present))} wheel"))
             continue
         month = key[3][:7] or "unknown"
-        units.append(Unit(key, tuple(members), (("fleet", key[0]), ("month", month)), checksum))
+        units.append(Unit(key, (("fleet", key[0]), ("month", month)), checksum,
+                          rows=tuple(members)))
     return units, rejects
 
 
-def rail_units(records, section_length_m=100.0):
+def rail_units(table, section_length_m=100.0):
     """Group rail profiles into cross-sections: line, track, chainage (or section) and day.
 
     A right and a left rail measured at one chainage on one day make one unit; a single rail
     is used on both sides. Partition: ``line`` and ``section`` (the 100 m section or the file's own).
     """
     from ..measurement.rails import section_key
-    from ..errors import InputError
 
+    columns = {k: _codes(table, k) for k in ("kind", "line", "track", "section", "side")}
+    chainages = table.column("chainage_m").to_numpy(zero_copy_only=False)
+    paths = table.column("path")
+    day_codes, days = _day_codes(table)
     groups = defaultdict(list)
     rejects = []
-    for r in records:
-        if r.get("kind") != "rail":
-            rejects.append(UnitReject((r,), unit_checksum([r]),
-                                      f"a {r.get('kind')} profile among the rails of a survey"))
+    for row in range(table.num_rows):
+        value = {k: _value(*columns[k], row) for k in columns}
+        chainage = None if np.isnan(chainages[row]) else float(chainages[row])
+        if value["kind"] != "rail":
+            rejects.append(UnitReject((row,), unit_checksum(table, [row]),
+                                      f"a {value['kind']} profile among the rails of a survey"))
             continue
         try:
-            line, track, section, _ = section_key(dict(r.keys), section_length_m)
+            line, track, section, _ = section_key(
+                {"line": value["line"], "track": value["track"], "section": value["section"],
+                 "chainage_m": chainage, "source": paths[row].as_py()}, section_length_m)
         except InputError as err:
-            rejects.append(UnitReject((r,), unit_checksum([r]), err.problem))
+            rejects.append(UnitReject((row,), unit_checksum(table, [row]), err.problem))
             continue
-        chainage = r.get("chainage_m")
-        position = round(float(chainage), 1) if chainage is not None else r.path
+        position = round(chainage, 1) if chainage is not None else paths[row].as_py()
+        day = days[day_codes[row]] if day_codes[row] >= 0 else ""
         # A later survey of the same place is a new cross-section, not a duplicate.
-        groups[(line, track, section, position, _day(r))].append(r)
+        groups[(line, track, section, position, day)].append(row)
+    side_codes, sides = columns["side"]
     units = []
     for key, members in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
-        by_side = defaultdict(list)
+        by_side = defaultdict(int)
         for r in members:
-            by_side[r.get("side") or "unknown"].append(r)
-        if any(len(v) > 1 for v in by_side.values()):
-            rejects.append(UnitReject(tuple(members), unit_checksum(members),
+            by_side[(sides[side_codes[r]] if side_codes[r] >= 0 else "") or "unknown"] += 1
+        if any(n > 1 for n in by_side.values()):
+            rejects.append(UnitReject(tuple(members), unit_checksum(table, members),
                                       f"{len(members)} profiles of one rail at chainage {key[3]}"))
             continue
-        units.append(Unit(key, tuple(members), (("line", key[0] or "unknown"), ("section", key[2])),
-                          unit_checksum(members)))
+        units.append(Unit(key, (("line", key[0] or "unknown"), ("section", key[2])),
+                          unit_checksum(table, members), rows=tuple(members)))
     return units, rejects
