@@ -293,3 +293,51 @@ def test_a_later_survey_of_the_same_sections_is_a_campaign_of_its_own(tmp_path):
     assert sorted(sections["campaign"].unique()) == ["2026-05", "2026-11"]
     assert len(sections) == 2 * 4 and (sections.groupby("campaign")["profiles"].max() == 11).all()
     assert first.exists()
+
+
+def test_a_late_section_file_supersedes_the_earlier_unit(tmp_path):
+    archive = fleet_archive(tmp_path / "archive", vehicles=1, axles=1)
+    (archive / "broken.csv").unlink()
+    parked = tmp_path / "late"
+    parked.mkdir()
+    for name in ("F_0_0_right_3.csv", "F_0_0_right_3.json"):
+        (archive / name).rename(parked / name)
+    cfg = config(tmp_path / "fleet.toml", "fleet", [archive])
+    out = tmp_path / "out"
+    first = run_job(load_config(cfg), out)
+    early = pd.read_parquet(out / "summary")
+    assert first.new_units == 1 and (early["sections_right"] == 3).all()
+
+    for f in parked.iterdir():  # the fourth section arrives a night later
+        f.rename(archive / f.name)
+    second = run_job(load_config(cfg), out)
+    assert second.new_units == 1
+    names = ("summary", "conicity", "delta_r", "profiles")
+    t = tables(out, names)
+    assert len(t["summary"]) == 2 and (t["summary"]["sections_right"] == 4).all()
+    assert all(set(frame["unit_checksum"]) == set(t["summary"]["unit_checksum"])
+               for frame in t.values())
+    runs = pd.read_parquet(out / "runs").sort_values("run_id")
+    assert list(runs["superseded_checksums"].iloc[-1]) == [early["unit_checksum"].iloc[0]]
+    # The same tables as one run over the complete archive.
+    fresh = tmp_path / "fresh"
+    run_job(load_config(cfg), fresh)
+    for name, frame in tables(fresh, names).items():
+        pd.testing.assert_frame_equal(frame, t[name])
+
+
+def test_a_re_exported_rail_profile_replaces_its_cross_section(tmp_path):
+    archive = line_archive(tmp_path / "line", sections=(11,))
+    cfg = config(tmp_path / "survey.toml", "survey", [archive])
+    out = tmp_path / "out"
+    run_job(load_config(cfg), out)
+    before = tables(out, ["summary", "sections"])
+    export = archive / "L_2018_right.csv"
+    lines = export.read_text().splitlines()
+    export.write_text("\n".join(lines[:-1]) + "\n")  # exported again, one point shorter
+    second = run_job(load_config(cfg), out)
+    assert second.new_units == 1
+    after = tables(out, ["summary", "sections"])
+    assert len(after["summary"]) == len(before["summary"]) == 22
+    assert after["summary"]["unit_checksum"].nunique() == 11
+    assert len(after["sections"]) == 2 and (after["sections"]["profiles"] == 11).all()

@@ -29,12 +29,13 @@ import dask
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 from .. import __version__
 from .compute import fleet_task, survey_task
 from .inputs import FILES_SCHEMA, RECORDS_SCHEMA, discover, index_files, read_reject_key
 from .sections import write_sections
-from .store import OutputStore, new_run_id
+from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, unit_files, wheelset_units
 
 #: Files per indexing task.
@@ -108,6 +109,57 @@ class _Workers:
             with ProgressBar(out=sys.stderr):
                 return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
         return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+
+
+#: Datasets whose rows belong to units, per job.
+_TABLES = {"fleet": ("summary", "conicity", "delta_r", "profiles"),
+           "survey": ("summary", "conicity", "delta_r")}
+
+
+def _measurement(job, row):
+    """What a summary row measured (a wheelset on a day, a rail cross-section on a day),
+    comparable with :func:`_unit_measurement` within one partition; None if unplaceable."""
+    day = str(row["measured_at"])[:10] if row["measured_at"] is not None else ""
+    if job == "fleet":
+        return (row["vehicle"], row["axle"], day)
+    if row["chainage_m"] is None:
+        return None
+    return (row["track"] or "", round(float(row["chainage_m"]), 1), day)
+
+
+def _unit_measurement(job, unit):
+    if job == "fleet":
+        return unit.key[1], unit.key[2], unit.key[3]
+    if not isinstance(unit.key[3], float):
+        return None  # no chainage: placed by its file alone
+    return unit.key[1], unit.key[3], unit.key[4]
+
+
+def _superseded(store, job, units):
+    """Committed units that ``units`` measure again from another set of files.
+
+    Returns
+    -------
+    dict
+        ``{checksum: (partition, measurement)}`` of the earlier units.
+    """
+    columns = (["unit_checksum", "vehicle", "axle", "measured_at"] if job == "fleet"
+               else ["unit_checksum", "track", "chainage_m", "measured_at"])
+    by_partition = {}
+    for unit in units:
+        key = _unit_measurement(job, unit)
+        if key is not None:
+            by_partition.setdefault(unit.partition, {})[key] = unit.checksum
+    out = {}
+    for partition, latest in by_partition.items():
+        files = sorted((store.root / "summary" / partition_path(dict(partition)))
+                       .glob("part-*.parquet"))
+        for path in files:
+            for row in pq.read_table(path, columns=columns).to_pylist():
+                key = _measurement(job, row)
+                if key in latest and row["unit_checksum"] != latest[key]:
+                    out[row["unit_checksum"]] = (partition, key)
+    return out
 
 
 def run_job(config, out_dir, scheduler=None, progress=False):
@@ -186,6 +238,11 @@ def _run(config, out_dir, scheduler, workers, progress):
                           {"run_id": [run_id] * len(rejects),
                            **{k: [x[k] for x in rejects] for k in ("input", "checksum",
                                                                    "reason", "stage")}})
+    computed = set(processed)
+    superseded = _superseded(store, config.job, [u for u in new if u.checksum in computed])
+    delete = store.stage_without(run_id, _TABLES[config.job],
+                                 sorted({p for p, _ in superseded.values()}),
+                                 set(superseded)) if superseded else []
     summary = RunSummary(run_id, inputs, len(new), pairs, rejects,
                          time.perf_counter() - start, recovered)
     if not new and not rejects:
@@ -205,7 +262,8 @@ def _run(config, out_dir, scheduler, workers, progress):
         "input_checksums": file_index.column("checksum").to_pylist(),
         "processed_checksums": processed,
         "rejected_checksums": [x["checksum"] for x in rejects],
-    })
+        "superseded_checksums": sorted(superseded),
+    }, delete)
     if config.job == "survey":
         write_sections(store, config)
     summary.seconds = time.perf_counter() - start

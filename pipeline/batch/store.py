@@ -12,6 +12,11 @@ A run writes every file into its staging folder first. When all its work is done
 to its place and finally writes its row of the ``runs`` table, which is the commit log: a
 unit of work counts as processed only once a committed run lists it.
 
+A run that computes a wheelset measurement or rail cross-section again from a changed set of
+files (a late section file) stages the published files holding the earlier unit's rows
+rewritten without them, and lists the files left empty in ``COMMIT`` for deletion
+(:meth:`OutputStore.stage_without`): the latest unit of a measurement wins, at its commit.
+
 A run killed before ``COMMIT`` leaves only its staging folder, which the next run deletes
 and whose work it redoes; a run killed after ``COMMIT`` is rolled forward by the next run
 (the remaining moves and the ``runs`` row), so nothing is lost, nothing is duplicated and
@@ -30,6 +35,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from urllib.parse import quote
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import InputError
@@ -171,12 +177,48 @@ class OutputStore:
         """Validate ``columns`` against ``schema`` and write them to the staging folder."""
         return write_parquet(self.staged(run_id, table, keys, name), to_arrow(schema, columns))
 
-    def commit(self, run_id, run_row):
-        """Publish every file staged by ``run_id`` and append its row to the ``runs`` table."""
+    def stage_without(self, run_id, tables, partitions, checksums):
+        """Stage the files of ``tables`` in ``partitions`` that hold rows of the units
+        ``checksums``, rewritten without them; list the files that would be left empty.
+
+        The rewritten files replace the published ones at commit (same relative path), the
+        empty ones are deleted then (:meth:`commit`'s ``delete``): both only once the run
+        commits, and a commit that was cut short does the rest on recovery.
+
+        Returns
+        -------
+        list of str
+            Paths (relative to the output folder) to delete at commit.
+        """
+        import pyarrow.compute as pc
+
+        run_dir = self.staging_root / run_id
+        gone = pa.array(sorted(checksums), type=pa.string())
+        delete = []
+        for table in tables:
+            for keys in partitions:
+                folder = self.root / table / partition_path(dict(keys))
+                for path in sorted(folder.glob("part-*.parquet")):
+                    held = pq.read_table(path, columns=["unit_checksum"]).column(0)
+                    drop = pc.is_in(held, value_set=gone)
+                    if not pc.any(drop).as_py():
+                        continue
+                    rel = str(path.relative_to(self.root))
+                    if pc.all(drop).as_py():
+                        delete.append(rel)
+                        continue
+                    kept = pq.read_table(path).filter(pc.invert(drop))
+                    write_parquet(run_dir / rel, kept.replace_schema_metadata(
+                        pq.read_schema(path).metadata))
+        return delete
+
+    def commit(self, run_id, run_row, delete=()):
+        """Publish every file staged by ``run_id``, delete the published files ``delete``
+        (paths relative to the output folder) and append the run's row to ``runs``."""
         run_dir = self.staging_root / run_id
         run_dir.mkdir(parents=True, exist_ok=True)
         files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet"))
-        record = {"files": files, "run": run_row}
+        record = {"files": files, "delete": sorted(delete), "run": run_row}
         with atomic_path(run_dir / COMMIT) as tmp:
             tmp.write_text(json.dumps(record, default=str))
         self._publish(run_dir, record)
@@ -187,6 +229,8 @@ class OutputStore:
             if source.exists():
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(source, target)
+        for rel in record.get("delete", ()):
+            (self.root / rel).unlink(missing_ok=True)
         row = {k: [v] for k, v in record["run"].items()}
         write_parquet(self.root / "runs" / f"part-{run_dir.name}.parquet",
                       to_arrow("runs", row))
