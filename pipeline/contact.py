@@ -169,6 +169,13 @@ def gauge_point(rail, depth_mm=GAUGE_POINT_DEPTH_MM):
     InputError
         If the profile does not reach that depth on its gauge side.
     """
+    cache = rail.__dict__.setdefault("_gauge_point", {})  # rails are shared by many pairs
+    if depth_mm not in cache:
+        cache[depth_mm] = _gauge_point(rail, depth_mm)
+    return cache[depth_mm]
+
+
+def _gauge_point(rail, depth_mm):
     y, z = rail.samples()
     top = int(np.nanargmin(z))
     target = z[top] + depth_mm

@@ -186,6 +186,8 @@ _THIRD_DIFFERENCE = np.array([-1.0, 3.0, -3.0, 1.0])
 _JOIN_VALUE = np.array([3 / 8, -5 / 4, 15 / 8, -15 / 8, 5 / 4, -3 / 8])
 _JOIN_SLOPE = np.array([1.0, -3.0, 2.0, 2.0, -3.0, 1.0])
 _JOIN_WEIGHT = 1e3
+# Upper triangle (i <= j) of a join's 6 x 6 normal-equation block.
+_JOIN_I, _JOIN_J = np.triu_indices(6)
 KINK, CURVATURE_JUMP = 0, 1
 
 
@@ -244,14 +246,17 @@ def whittaker(data, lam, joins=(), join_kinds=(), weights=None, slope=None):
         ab[band, 1:] += slope
         ab[band - 1, 1:] -= slope
     weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
+    rows, columns, values = [], [], []
     for b, kind in zip(joins, join_kinds):
         start = b - 2
         if start < 0 or start + 6 > n:
             continue
         for row in (_JOIN_VALUE, _JOIN_SLOPE) if kind == CURVATURE_JUMP else (_JOIN_VALUE,):
-            for i in range(6):
-                for j in range(i, 6):
-                    ab[band - (j - i), start + j] += weight * row[i] * row[j]
+            rows.append(band - _JOIN_J + _JOIN_I)
+            columns.append(start + _JOIN_J)
+            values.append(((weight * row)[:, None] * row[None, :])[_JOIN_I, _JOIN_J])
+    if rows:  # in join order, as the constraints were added one by one
+        np.add.at(ab, (np.concatenate(rows), np.concatenate(columns)), np.concatenate(values))
     return solveh_banded(ab, data.T, check_finite=False).T
 
 
@@ -273,10 +278,11 @@ def _break_kernels(m):
 
 
 def _break_tests(data, normal, sigma, spacing):
-    """Per half-window m: chi2[g] of the junction test at every gap g (0 where no window)."""
+    """The junction tests: half-windows m (points) and chi2[s, g] of the test of half-window
+    m[s] at every gap g (0 where that window does not fit)."""
     n = data.shape[1]
     nb = 0.5 * (normal[:, :-1] + normal[:, 1:])
-    tests = []
+    ms, rows = [], []
     for h in BREAK_SCALES_MM:
         m = int(round(h / spacing))
         if m < 3 or 2 * m > n:
@@ -287,21 +293,24 @@ def _break_tests(data, normal, sigma, spacing):
             cy = np.convolve(data[0], kernel, mode="valid")
             cz = np.convolve(data[1], kernel, mode="valid")
             chi2[g0:g1 + 1] += (nb[0, g0:g1 + 1] * cy + nb[1, g0:g1 + 1] * cz) ** 2
-        tests.append((m, chi2 / sigma**2))
-    return tests
+        ms.append(m)
+        rows.append(chi2 / sigma**2)
+    return np.array(ms, dtype=int), np.array(rows).reshape(len(rows), n - 1)
 
 
 def _strongest_break(tests, a, b):
-    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1."""
-    best = None
-    for m, chi2 in tests:
-        g0, g1 = a + m - 1, b - 1 - m
-        if g1 < g0:
-            continue
-        i = g0 + int(np.argmax(chi2[g0:g1 + 1]))
-        if chi2[i] > BREAK_THRESHOLD and (best is None or chi2[i] > best[0]):
-            best = (chi2[i], i, m)
-    return best
+    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1
+    (the smallest half-window and then the first gap among equals), or None."""
+    ms, chi2 = tests
+    gaps = np.arange(a, min(b, chi2.shape[1]))
+    if ms.size == 0 or gaps.size == 0:
+        return None
+    fits = (gaps >= (a + ms - 1)[:, None]) & (gaps <= (b - 1 - ms)[:, None])
+    scores = np.where(fits, chi2[:, gaps], -np.inf)
+    s, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
+    if not scores[s, i] > BREAK_THRESHOLD:
+        return None
+    return scores[s, i], int(gaps[i]), int(ms[s])
 
 
 @lru_cache(maxsize=256)
