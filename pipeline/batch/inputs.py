@@ -104,6 +104,7 @@ def read_profiles(path):
 def index_file(path):
     """``(checksum, records, reject, points)`` of one file; ``reject`` is a reason or None,
     ``points`` the arrays of its profiles."""
+    path = Path(path)  # parsed once: the readers take it apart again and again
     checksum = file_checksum(path)
     try:
         profiles = read_profiles(path)
