@@ -188,6 +188,21 @@ def _gauge_point(rail, depth_mm):
     return float(y_gp), float(target)
 
 
+def _rail_grid(rail, h):
+    """The rail's search grid at spacing ``h``: y and single-precision z (inf where
+    undefined), kept on the rail, which every pair on that rail shares."""
+    cache = rail.__dict__.setdefault("_search_grid", {})
+    if h not in cache:
+        v = rail.y_min_mm + h * np.arange(int((rail.y_max_mm - rail.y_min_mm) / h) + 1)
+        # Single precision is plenty to find the grid minimum (the refinement is in double).
+        z_rail = rail.spline(v).astype(np.float32)
+        z_rail[np.isnan(z_rail)] = np.inf  # a NaN would win every argmin
+        v.setflags(write=False)
+        z_rail.setflags(write=False)
+        cache[h] = (v, z_rail)
+    return cache[h]
+
+
 @dataclass
 class SideContact:
     """Contact on one side for each displacement; positions in that side's profile frame."""
@@ -232,10 +247,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     m = max(1, int(np.ceil(spacing / SEARCH_STEP_MM - 1e-9)))
     h = spacing / m
 
-    v = rail.y_min_mm + h * np.arange(int((rail.y_max_mm - rail.y_min_mm) / h) + 1)
-    # Single precision is plenty to find the grid minimum (the refinement is in double).
-    z_rail = rail.spline(v).astype(np.float32)
-    z_rail[np.isnan(z_rail)] = np.inf  # a NaN would win every argmin
+    v, z_rail = _rail_grid(rail, h)
     u_start = v[0] - offset_mm - shifts[-1]
     u = u_start + h * np.arange(v.size + (n_shift - 1) * m)
     z_wheel = wheel.spline(u).astype(np.float32)
