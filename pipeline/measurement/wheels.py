@@ -87,7 +87,9 @@ def taperline_z(y_mm, z_mm, half_width_mm=TAPERLINE_FIT_MM):
     near = np.abs(y_mm) <= half_width_mm
     if np.count_nonzero(near) < 5 or not y_mm[near].min() < 0.0 < y_mm[near].max():
         return None
-    return float(np.polynomial.polynomial.polyfit(y_mm[near], z_mm[near], 2)[0])
+    y = y_mm[near]
+    basis = np.column_stack((np.ones(y.size), y, y * y))
+    return float(np.linalg.lstsq(basis, z_mm[near], rcond=None)[0][0])
 
 
 def arc_from_taperline(y_mm, z_mm):
