@@ -45,15 +45,16 @@ RECORDS_SCHEMA = pa.schema([("path", pa.string()), ("checksum", pa.string()),
 
 @dataclass(frozen=True)
 class InputRecord:
-    """One profile of one input file; ``points_file`` and ``slot`` say where its points were
-    left by the indexing task (None: read the file again)."""
+    """One profile of one input file (its ``index``-th); ``keys`` are its metadata of
+    :data:`KEYS` as ``(name, value)`` pairs, ``points_file`` and ``slot`` where its indexing
+    task left its points."""
 
     path: str
     checksum: str
     index: int
     keys: tuple
-    points_file: str | None = None
-    slot: int = 0
+    points_file: str
+    slot: int
 
     def get(self, key, default=None):
         return dict(self.keys).get(key, default)
@@ -102,18 +103,14 @@ def read_profiles(path):
 
 
 def index_file(path):
-    """``(checksum, records, reject, points)`` of one file; ``reject`` is a reason or None,
-    ``points`` the arrays of its profiles."""
+    """``(checksum, profiles, reject)`` of one file: ``profiles`` as :func:`read_profiles`
+    gives them (empty when unreadable), ``reject`` the reason it is unreadable or None."""
     path = Path(path)  # parsed once: the readers take it apart again and again
     checksum = file_checksum(path)
     try:
-        profiles = read_profiles(path)
+        return checksum, read_profiles(path), None
     except InputError as err:
-        return checksum, [], err.problem, []
-    records = [InputRecord(str(path), checksum, i,
-                           tuple((k, metadata.get(k)) for k in KEYS if metadata.get(k) is not None))
-               for i, (_, metadata) in enumerate(profiles)]
-    return checksum, records, None, [points for points, _ in profiles]
+        return checksum, [], err.problem
 
 
 def index_files(paths, points_file):
@@ -124,17 +121,16 @@ def index_files(paths, points_file):
     records = {name: [] for name in RECORDS_SCHEMA.names}
     arrays = []
     for path in paths:
-        checksum, found, reject, points = index_file(path)
+        checksum, profiles, reject = index_file(path)
         for name, value in zip(FILES_SCHEMA.names, (str(path), checksum, reject)):
             files[name].append(value)
-        for r in found:
-            keys = dict(r.keys)
-            for name, value in (("path", r.path), ("checksum", r.checksum), ("index", r.index),
+        for index, (points, metadata) in enumerate(profiles):
+            for name, value in (("path", str(path)), ("checksum", checksum), ("index", index),
                                 ("points_file", str(points_file)), ("slot", len(arrays))):
                 records[name].append(value)
             for k in KEYS:
-                records[k].append(_typed_key(k, keys.get(k)))
-            arrays.append(points[r.index])
+                records[k].append(_typed_key(k, metadata.get(k)))
+            arrays.append(points)
     if arrays:
         Path(points_file).parent.mkdir(parents=True, exist_ok=True)
         offsets = np.cumsum([0] + [a.shape[0] for a in arrays])
@@ -165,10 +161,8 @@ def records_of(table):
 
 
 def record_points(record, loaded):
-    """The points of ``record``: from its indexing task's points file (kept in ``loaded``,
-    a dict the caller keeps per task), else read from the input file again."""
-    if record.points_file is None:
-        return read_profiles(record.path)[record.index][0]
+    """The points of ``record``, from its indexing task's points file (kept in ``loaded``, a
+    dict the caller keeps per task)."""
     if record.points_file not in loaded:
         if len(loaded) > 4:  # a task's units come from a few neighbouring index chunks
             loaded.clear()
