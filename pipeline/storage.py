@@ -76,18 +76,24 @@ def to_arrow(table, columns):
     for field in schema:
         if field.name not in columns:
             raise ValueError(f"{table}: missing column {field.name!r}")
-        values = columns[field.name]
-        mask = None
-        if pa.types.is_timestamp(field.type):
-            values = _timestamps(values)
-        elif pa.types.is_floating(field.type):
-            values = np.asarray(values, dtype=float)
-            mask = ~np.isfinite(values)
-        array = pa.array(values, type=field.type, mask=mask, from_pandas=True)
+        array = _arrow_array(columns[field.name], field.type)
         if not field.nullable and array.null_count:
             raise ValueError(f"{table}: column {field.name!r} has {array.null_count} nulls")
         arrays.append(array)
     return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _arrow_array(values, arrow_type):
+    """``values`` as an Arrow array of ``arrow_type``; non-finite floats become nulls."""
+    if isinstance(values, pa.Array) and values.type == arrow_type:
+        return values  # built by the caller (large list values without a Python object each)
+    mask = None
+    if pa.types.is_timestamp(arrow_type):
+        values = _timestamps(values)
+    elif pa.types.is_floating(arrow_type):
+        values = np.asarray(values, dtype=float)
+        mask = ~np.isfinite(values)
+    return pa.array(values, type=arrow_type, mask=mask, from_pandas=True)
 
 
 def _timestamps(values):

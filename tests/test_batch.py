@@ -141,11 +141,13 @@ def test_commit_interrupted_after_commit_marker_is_rolled_forward(fleet, tmp_pat
             (staging / rel).parent.mkdir(parents=True, exist_ok=True)
             p.rename(staging / rel)
         moved.append(str(rel))
-    row = pd.read_parquet(run).iloc[0].to_dict()
-    run.unlink()
+    runs_rel = run.relative_to(victim)  # the commit log's row, staged and not yet moved
+    (staging / runs_rel).parent.mkdir(parents=True, exist_ok=True)
+    run.rename(staging / runs_rel)
     import json
-    (staging / "COMMIT").write_text(json.dumps({"files": moved, "run": {
-        k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in row.items()}}, default=str))
+    (staging / "COMMIT").write_text(json.dumps({"files": moved + [str(runs_rel)],
+                                                "delete": []}))
+    assert len(store.runs()) == 0  # not committed until its row is in place
     rolled, dropped = store.recover()
     assert rolled == [run_id] and not dropped
     for name in TABLES:

@@ -125,10 +125,10 @@ def _task(run_id, task_id, units, out_dir, compute_unit):
     return {"processed": done, "rejects": rejects, "pairs": pairs}
 
 
-def fleet_task(run_id, task_id, units, records, config, out_dir):
-    """Compute the wheelsets of ``units`` (their profiles: the ``records`` table) on the
-    configured rail for every load case."""
-    units = with_records(units, records)
+def fleet_task(run_id, task_id, units, records_file, config, out_dir):
+    """Compute the wheelsets of ``units`` (their profiles are rows of the records table at
+    ``records_file``) on the configured rail for every load case."""
+    units = with_records(units, records_file)
     rail_right = _profile(config.rail_right, "rail", config.smoothing, config.error_mm)
     rail_left = _profile(config.rail_left, "rail", config.smoothing, config.error_mm)
     return _task(run_id, task_id, units, out_dir, lambda unit, tables, cache: _fleet_unit(
@@ -192,10 +192,10 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     return pairs
 
 
-def survey_task(run_id, task_id, units, records, config, out_dir):
-    """Compute the rail cross-sections of ``units`` (their profiles: the ``records`` table)
-    with every reference wheelset."""
-    units = with_records(units, records)
+def survey_task(run_id, task_id, units, records_file, config, out_dir):
+    """Compute the rail cross-sections of ``units`` (their profiles are rows of the records
+    table at ``records_file``) with every reference wheelset."""
+    units = with_records(units, records_file)
     references = [(spec, _profile(spec.right, "wheel", config.smoothing, config.error_mm),
                    _profile(spec.left, "wheel", config.smoothing, config.error_mm))
                   for spec in config.reference_wheelsets]

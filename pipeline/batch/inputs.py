@@ -14,6 +14,7 @@ the points of the archive, and a killed run's scratch files go with its staging 
 from __future__ import annotations
 
 import hashlib
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,7 +62,8 @@ class InputRecord:
 
 
 def discover(inputs):
-    """Every profile file under ``inputs`` (files or folders, searched recursively), sorted.
+    """Every profile file under ``inputs`` (files or folders, searched recursively), as
+    sorted path strings (plain strings: an archive can hold millions of files).
 
     Names starting with ``.`` or ``_`` are skipped, files and folders alike.
 
@@ -70,20 +72,21 @@ def discover(inputs):
     InputError
         An input that does not exist.
     """
-    files = []
+    files = set()
     for item in inputs:
-        path = Path(item)
-        if path.is_file():
-            files.append(path)
-        elif path.is_dir():
-            # Hidden and underscore folders hold temporary files and staging areas.
-            files.extend(p for p in path.rglob("*")
-                         if p.is_file() and p.suffix.lower() in READERS
-                         and not any(part.startswith((".", "_"))
-                                     for part in p.relative_to(path).parts))
+        path = os.fspath(item)
+        if os.path.isfile(path):
+            files.add(path)
+        elif os.path.isdir(path):
+            for folder, subfolders, names in os.walk(path):
+                # Hidden and underscore folders hold temporary files and staging areas.
+                subfolders[:] = [d for d in subfolders if not d.startswith((".", "_"))]
+                files.update(os.path.join(folder, name) for name in names
+                             if not name.startswith((".", "_"))
+                             and os.path.splitext(name)[1].lower() in READERS)
         else:
             raise InputError(path, "input does not exist")
-    return sorted(set(files))
+    return sorted(files)
 
 
 def file_checksum(path):

@@ -36,7 +36,7 @@ from .compute import fleet_task, survey_task
 from .inputs import FILES_SCHEMA, RECORDS_SCHEMA, discover, index_files, read_reject_key
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
-from .units import rail_units, unit_files, wheelset_units
+from .units import rail_units, save_records, unit_files, wheelset_units
 
 #: Files per indexing task.
 FILES_PER_TASK = 64
@@ -109,6 +109,12 @@ class _Workers:
             with ProgressBar(out=sys.stderr):
                 return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
         return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+
+
+def _one_list(column):
+    """A whole Arrow column as the one list value of a row (no Python object per entry)."""
+    values = column.combine_chunks()
+    return pa.ListArray.from_arrays(pa.array([0, len(values)], pa.int32()), values)
 
 
 #: Datasets whose rows belong to units, per job.
@@ -188,7 +194,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     store.check_config(config.checksum, config.path, runs)
     done = store.processed(runs)
 
-    files = [str(p) for p in discover(config.inputs)]
+    files = discover(config.inputs)
     scratch = store.scratch(run_id)
     indexed = workers.compute([dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
                                for i, c in enumerate(_chunks(files, FILES_PER_TASK))])
@@ -222,13 +228,15 @@ def _run(config, out_dir, scheduler, workers, progress):
         by_partition.setdefault(unit.partition, []).append(unit)
     chunks = [c for part in sorted(by_partition)
               for c in _chunks(by_partition[part], config.units_per_task)]
-    # Each task gets only its units' rows of the records table.
-    tasks = [dask.delayed(task)(run_id, i, c, records.take([r for u in c for r in u.rows]),
-                                config, str(out_dir))
-             for i, c in enumerate(chunks)]
-    del records, by_partition, chunks
-    results = workers.compute(tasks, progress)
-    del tasks
+    # The tasks read their units' rows from the scratch folder: the driver keeps no copies.
+    records_file = scratch / "records.arrow"
+    scratch.mkdir(parents=True, exist_ok=True)
+    save_records(records, records_file)
+    del records
+    results = workers.compute([dask.delayed(task)(run_id, i, c, str(records_file), config,
+                                                  str(out_dir))
+                               for i, c in enumerate(chunks)], progress)
+    del by_partition, chunks
     shutil.rmtree(scratch, ignore_errors=True)  # the points files have served
     processed = [c for r in results for c in r["processed"]]
     rejects += [x for r in results for x in r["rejects"]]
@@ -258,8 +266,8 @@ def _run(config, out_dir, scheduler, workers, progress):
         "scheduler": scheduler or "local processes",
         "inputs": inputs, "new_units": len(new), "pairs": pairs, "rejects": len(rejects),
         "seconds": summary.seconds,
-        "input_paths": file_index.column("path").to_pylist(),
-        "input_checksums": file_index.column("checksum").to_pylist(),
+        "input_paths": _one_list(file_index.column("path")),
+        "input_checksums": _one_list(file_index.column("checksum")),
         "processed_checksums": processed,
         "rejected_checksums": [x["checksum"] for x in rejects],
         "superseded_checksums": sorted(superseded),

@@ -7,10 +7,11 @@ Layout under the output folder ``DIR``::
     DIR/_staging/<run>/...                                               a run's files before commit
     DIR/_staging/<run>/_scratch/...                                      its temporary files
 
-A run writes every file into its staging folder first. When all its work is done it writes
-``_staging/<run>/COMMIT`` (atomically: a temporary file renamed), then moves each staged file
-to its place and finally writes its row of the ``runs`` table, which is the commit log: a
-unit of work counts as processed only once a committed run lists it.
+A run writes every file into its staging folder first, its row of the ``runs`` table too.
+When all its work is done it writes ``_staging/<run>/COMMIT`` (atomically: a temporary file
+renamed), which lists the staged files, then moves each to its place, its ``runs`` row
+last: ``runs`` is the commit log, and a unit of work counts as processed only once a
+committed run lists it.
 
 A run that computes a wheelset measurement or rail cross-section again from a changed set of
 files (a late section file) stages the published files holding the earlier unit's rows
@@ -214,26 +215,37 @@ class OutputStore:
 
     def commit(self, run_id, run_row, delete=()):
         """Publish every file staged by ``run_id``, delete the published files ``delete``
-        (paths relative to the output folder) and append the run's row to ``runs``."""
+        (paths relative to the output folder) and add the run's row to ``runs``, last.
+
+        The row is staged as a Parquet file like the others (its lists of checksums can be
+        long); ``COMMIT`` names the files, so a cut-short publish is finished on recovery.
+        """
         run_dir = self.staging_root / run_id
-        run_dir.mkdir(parents=True, exist_ok=True)
-        files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet"))
-        record = {"files": files, "delete": sorted(delete), "run": run_row}
+        runs_file = f"runs/part-{run_id}.parquet"
+        row = {k: v if isinstance(v, pa.Array) else [v] for k, v in run_row.items()}
+        write_parquet(run_dir / runs_file, to_arrow("runs", row))
+        files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet")
+                       if str(p.relative_to(run_dir)) != runs_file)
+        record = {"files": files + [runs_file], "delete": sorted(delete)}
         with atomic_path(run_dir / COMMIT) as tmp:
-            tmp.write_text(json.dumps(record, default=str))
+            tmp.write_text(json.dumps(record))
         self._publish(run_dir, record)
 
+    def _move(self, run_dir, rel):
+        source, target = run_dir / rel, self.root / rel
+        if source.exists():  # a publish cut short moved it already
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(source, target)
+
     def _publish(self, run_dir, record):
-        for rel in record["files"]:
-            source, target = run_dir / rel, self.root / rel
-            if source.exists():
-                target.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(source, target)
-        for rel in record.get("delete", ()):
+        """Move the staged files in place (the ``runs`` row, listed last, goes last), delete
+        the superseded ones, remove the staging folder."""
+        *data, runs_file = record["files"]
+        for rel in data:
+            self._move(run_dir, rel)
+        for rel in record["delete"]:
             (self.root / rel).unlink(missing_ok=True)
-        row = {k: [v] for k, v in record["run"].items()}
-        write_parquet(self.root / "runs" / f"part-{run_dir.name}.parquet",
-                      to_arrow("runs", row))
+        self._move(run_dir, runs_file)
         shutil.rmtree(run_dir)
         if not any(self.staging_root.iterdir()):
             self.staging_root.rmdir()

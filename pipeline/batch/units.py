@@ -13,6 +13,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 
 from ..errors import InputError
@@ -61,10 +62,12 @@ def unit_files(table, rows):
     return sorted(set(table.column("path").take(list(rows)).to_pylist()))
 
 
-def with_records(units, table):
-    """``units`` (rows into ``table``) with their records, for a task; ``table`` is the
-    task's slice of the records table, which holds exactly the units' rows in order."""
-    records = records_of(table)
+def with_records(units, records_file):
+    """``units`` (rows into the records table saved at ``records_file``, Arrow IPC) with their
+    records, for a task: the file is memory-mapped and only the units' rows are read."""
+    with pa.memory_map(str(records_file)) as source:
+        table = pa.ipc.open_file(source).read_all()
+        records = records_of(table.take([r for unit in units for r in unit.rows]))
     out, start = [], 0
     for unit in units:
         n = len(unit.rows)
@@ -72,6 +75,12 @@ def with_records(units, table):
                         records=tuple(records[start:start + n])))
         start += n
     return out
+
+
+def save_records(table, records_file):
+    """Save the records table for the tasks (:func:`with_records`), Arrow IPC."""
+    with pa.OSFile(str(records_file), "wb") as sink, pa.ipc.new_file(sink, table.schema) as out:
+        out.write_table(table)
 
 
 def _codes(table, column):
