@@ -127,8 +127,12 @@ def atomic_path(path):
         raise
 
 
-def write_parquet(path, arrow_table):
-    """Write ``arrow_table`` to ``path`` atomically (temporary file, then rename)."""
+def write_parquet(path, arrow_table, use_dictionary=True):
+    """Write ``arrow_table`` to ``path`` atomically (temporary file, then rename).
+
+    ``use_dictionary=False`` for columns of unique values (a run's list of input paths):
+    a dictionary would only cost memory.
+    """
     with atomic_path(path) as tmp:
-        pq.write_table(arrow_table, tmp)
+        pq.write_table(arrow_table, tmp, use_dictionary=use_dictionary)
     return Path(path)

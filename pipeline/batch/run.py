@@ -38,8 +38,11 @@ from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_records, unit_files, wheelset_units
 
-#: Files per indexing task.
+#: Files per indexing task: at least this many, at most ``FILES_PER_TASK_MAX``, and at
+#: least 4 tasks per worker where the archive allows. Every task returns two Arrow tables,
+#: whose fixed size (a schema, column objects) would add up over small tasks.
 FILES_PER_TASK = 64
+FILES_PER_TASK_MAX = 512
 
 
 @dataclass
@@ -86,6 +89,13 @@ class _Workers:
             self._client.close()
         if self._pool is not None:
             self._pool.shutdown()
+
+    @property
+    def count(self):
+        """Number of worker processes (of the cluster's workers, for a distributed run)."""
+        if self._client is not None:
+            return max(1, len(self._client.scheduler_info()["workers"]))
+        return os.cpu_count() or 1
 
     def compute(self, tasks, progress=False):
         """Results of the dask ``tasks``, in order; a progress bar if ``progress``."""
@@ -196,8 +206,10 @@ def _run(config, out_dir, scheduler, workers, progress):
 
     files = discover(config.inputs)
     scratch = store.scratch(run_id)
+    per_task = int(np.clip(len(files) // (4 * workers.count), FILES_PER_TASK,
+                           FILES_PER_TASK_MAX))
     indexed = workers.compute([dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
-                               for i, c in enumerate(_chunks(files, FILES_PER_TASK))])
+                               for i, c in enumerate(_chunks(files, per_task))])
     inputs = len(files)
     del files  # the index tables hold the paths from here on
     file_index = pa.concat_tables([f for f, _ in indexed] or [FILES_SCHEMA.empty_table()])

@@ -223,7 +223,7 @@ class OutputStore:
         run_dir = self.staging_root / run_id
         runs_file = f"runs/part-{run_id}.parquet"
         row = {k: v if isinstance(v, pa.Array) else [v] for k, v in run_row.items()}
-        write_parquet(run_dir / runs_file, to_arrow("runs", row))
+        write_parquet(run_dir / runs_file, to_arrow("runs", row), use_dictionary=False)
         files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet")
                        if str(p.relative_to(run_dir)) != runs_file)
         record = {"files": files + [runs_file], "delete": sorted(delete)}
