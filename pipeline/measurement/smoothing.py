@@ -532,6 +532,21 @@ def _piece_curvature(f, edges, spacing):
     return kappa
 
 
+def _resolved_on_grid(kappa, edges, normal, resolution, spacing):
+    """Per point: whether the curvature ``kappa`` of its piece shows on a digitising grid.
+
+    An arc of curvature kappa over a piece of length L leaves its chord by kappa L^2 / 8;
+    where that sag is below the grid's cell measured along the normal (``g_y |n_y| + g_z
+    |n_z|``, the piece's median), the snapped points of the piece would look the same on a
+    straight line: their pilot curvature is the staircase's, not the profile's."""
+    cell = resolution[0] * np.abs(normal[0]) + resolution[1] * np.abs(normal[1])
+    out = np.empty(kappa.size, dtype=bool)
+    for a, b in zip(edges[:-1], edges[1:]):
+        length = (b - a) * spacing
+        out[a:b] = kappa[a:b] * length**2 / 8.0 >= np.median(cell[a:b])
+    return out
+
+
 def _mirrored_pieces(edges, pad):
     """Point indices of every piece ``edges[k] .. edges[k+1]-1`` extended by ``pad`` mirrored
     points at both ends (the 'reflect' mode of :mod:`scipy.ndimage`), one after the other,
@@ -593,12 +608,15 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
                                for a, b in zip(edges[:-1], edges[1:])]))
     lam = np.where(cut, 0.0, penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s))
 
-    near = max(1, int(round(2.0 / s)))
-    join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
-            and kappa[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
-    f = whittaker(data, lam, breaks[join], kinds[join])
     grid = [detect_grid(row) for row in data]
     grid = [g if 0.5 * g >= GRID_SHARE * error_mm else 0.0 for g in grid]
+    kappa_join = kappa
+    if any(grid):  # a tight arc must show on the grid to keep its pieces apart
+        kappa_join = np.where(_resolved_on_grid(kappa, edges, normal, grid, s), kappa, 0.0)
+    near = max(1, int(round(2.0 / s)))
+    join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
+            and kappa_join[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
+    f = whittaker(data, lam, breaks[join], kinds[join])
     if any(grid):  # a digitising grid: the points are intervals, not noisy values
         f = fit_within_grid(data, f, grid, lam, breaks, breaks[join], kinds[join])
     if details:
