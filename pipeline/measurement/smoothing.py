@@ -532,19 +532,51 @@ def _piece_curvature(f, edges, spacing):
     return kappa
 
 
-def _resolved_on_grid(kappa, edges, normal, resolution, spacing):
-    """Per point: whether the curvature ``kappa`` of its piece shows on a digitising grid.
+def _resolved_on_grid(kappa, edges, data, normal, resolution, sigma):
+    """Per point: whether the curvature of its piece shows on a digitising grid.
 
-    An arc of curvature kappa over a piece of length L leaves its chord by kappa L^2 / 8;
-    where that sag is below the grid's cell measured along the normal (``g_y |n_y| + g_z
-    |n_z|``, the piece's median), the snapped points of the piece would look the same on a
-    straight line: their pilot curvature is the staircase's, not the profile's."""
-    cell = resolution[0] * np.abs(normal[0]) + resolution[1] * np.abs(normal[1])
-    out = np.empty(kappa.size, dtype=bool)
+    The snapped points of a short piece make a staircase, and the pilot fit of a staircase
+    curves however straight the profile is. The curvature counts where a straight line
+    does not pass through the points' intervals (cell ``g_y |n_y| + g_z |n_z|`` along the
+    normal): the drop of the squared distance from the intervals, line against quadratic,
+    above :data:`BREAK_THRESHOLD` sigma^2; pieces that turn by :data:`REFINE_TURN_RAD` or
+    more are curved in any case."""
+    out = np.ones(kappa.size, dtype=bool)
     for a, b in zip(edges[:-1], edges[1:]):
-        length = (b - a) * spacing
-        out[a:b] = kappa[a:b] * length**2 / 8.0 >= np.median(cell[a:b])
+        turn = abs(normal[0, a] * normal[1, b - 1] - normal[1, a] * normal[0, b - 1])
+        if b - a < 4 or turn >= REFINE_TURN_RAD:
+            continue
+        mid = (a + b) // 2
+        nb = normal[:, mid]
+        w = nb[0] * (data[0, a:b] - data[0, mid]) + nb[1] * (data[1, a:b] - data[1, mid])
+        half = 0.5 * (resolution[0] * abs(nb[0]) + resolution[1] * abs(nb[1]))
+        x = (np.arange(a, b) - mid) / (b - a)
+        line = _interval_residual(np.vander(x, 2, increasing=True), w, half)
+        arc = _interval_residual(np.vander(x, 3, increasing=True), w, half)
+        out[a:b] = line - arc >= BREAK_THRESHOLD * sigma**2
     return out
+
+
+def _interval_residual(design, w, half, inside_weight=GRID_INSIDE_WEIGHT, iterations=GRID_ITERATIONS):
+    """Sum of squared distances of ``design @ beta`` from the intervals ``w +/- half``,
+    minimised over beta (Newton steps on the points outside, as :func:`fit_within_grid`;
+    the lowest value of the steps, should they cycle)."""
+    lo, hi = w - half, w + half
+    beta = np.linalg.lstsq(design, w, rcond=None)[0]
+    state, best = None, np.inf
+    for _ in range(iterations):
+        f = design @ beta
+        above, below = f > hi, f < lo
+        d = np.maximum(f - hi, 0.0) + np.maximum(lo - f, 0.0)
+        best = min(best, float(d @ d))
+        now = np.concatenate((above, below))
+        if state is not None and np.array_equal(now, state):
+            break
+        state = now
+        root = np.sqrt(np.where(above | below, 1.0, inside_weight))
+        target = np.where(above, hi, np.where(below, lo, w))
+        beta = np.linalg.lstsq(design * root[:, None], target * root, rcond=None)[0]
+    return best
 
 
 def _mirrored_pieces(edges, pad):
@@ -612,7 +644,8 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     grid = [g if 0.5 * g >= GRID_SHARE * error_mm else 0.0 for g in grid]
     kappa_join = kappa
     if any(grid):  # a tight arc must show on the grid to keep its pieces apart
-        kappa_join = np.where(_resolved_on_grid(kappa, edges, normal, grid, s), kappa, 0.0)
+        shown = _resolved_on_grid(kappa, edges, data, normal, grid, sigma)
+        kappa_join = np.where(shown, kappa, 0.0)
     near = max(1, int(round(2.0 / s)))
     join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
             and kappa_join[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
