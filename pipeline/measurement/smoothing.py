@@ -469,6 +469,17 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
         if level_pieces:
             _level_pieces(q, edges, lam, joins, kinds, slope, inside)
         f = out[c]
+
+        def objective(f):
+            gap = np.maximum(f - hi, 0.0) + np.maximum(lo - f, 0.0)
+            return (gap @ gap + inside @ (f - q) ** 2
+                    + _penalty_value(f, lam, joins, kinds, slope))
+
+        # The objective is convex but only piecewise quadratic: the Newton steps can cycle
+        # between active sets (a piece without weight inside its intervals swings free in
+        # one step and is pulled back in the next, wheel A's flat 0.2 mm off its intervals).
+        # The step with the lowest objective is kept; where the steps settle, the last.
+        best = (objective(f), f)
         active = None
         for _ in range(iterations):
             above, below = f > hi, f < lo
@@ -481,8 +492,27 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
             weights = np.where(outside, 1.0 + inside, inside)
             target = np.where(outside, (edge + inside * q) / (1.0 + inside), q)
             f = whittaker(target[None, :], lam, joins, kinds, weights=weights, slope=slope)[0]
-        out[c] = f
+            value = objective(f)
+            if value <= best[0]:
+                best = (value, f)
+        out[c] = best[1]
     return out
+
+
+def _penalty_value(f, lam, joins, kinds, slope):
+    """The penalty of :func:`whittaker` (third differences, first differences, joins) at
+    the curve ``f``."""
+    third = np.convolve(f, _THIRD_DIFFERENCE[::-1], mode="valid")
+    value = np.broadcast_to(lam, third.shape) @ third**2
+    value += slope @ np.diff(f) ** 2
+    weight = _JOIN_WEIGHT * max(1.0, float(np.max(lam)))
+    for b, kind in zip(joins, kinds):
+        start = b - 2
+        if start < 0 or start + 6 > f.size:
+            continue
+        for row in (_JOIN_VALUE, _JOIN_SLOPE) if kind == CURVATURE_JUMP else (_JOIN_VALUE,):
+            value += weight * (row @ f[start:start + 6]) ** 2
+    return float(value)
 
 
 def _level_pieces(q, edges, lam, joins, kinds, slope, inside):
