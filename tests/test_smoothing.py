@@ -136,3 +136,41 @@ def test_snapped_flat_tread_takes_its_level_from_the_tangent_arc():
         least_squares.append(np.abs(z[(y > 10) & (y < 18)] - profile.z_mm(y[(y > 10) & (y < 18)])).max())
     assert max(errors) < 0.005
     assert max(least_squares) > 0.015  # what the snapped points alone say
+
+
+def _validation_points(case_id, run, stream, name):
+    """The snapped points of one profile of a recorded grid-yz-both 0.05 mm run (spacing
+    0.1): stream 0/1 right/left wheel, 2/3 right/left rail, as in ``run_once``."""
+    from pipeline.validation.measurement_errors import ErrorModel, run_seed
+    seed = run_seed(case_id, ErrorModel.parse("grid-yz-both"), 0.05, 0.1, run)
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[stream])
+    profile = builtin_profile(name)
+    y, z = sample_along_arc(profile, 0.1, rng.uniform(0.0, 0.1))
+    return profile, *apply_errors(y, z, "grid", "yz", 0.05, rng)
+
+
+@pytest.mark.parametrize("case_id, run", [(1, 8), (7, 18), (1, 19)])
+def test_arc_vertex_on_one_grid_level_is_not_cut_loose(case_id, run):
+    # Rail A's R80 arc has its vertex at y = 14.3 (the contact of case 1): the snapped
+    # points stay on one level there and step, and the junction tests put a spurious
+    # junction 1.5-2.5 mm from the real R300/R80 one at y = 13.1. The staircase of that
+    # short piece curves its pilot fit (R 9-15 mm), which kept it apart from both
+    # neighbours, so it followed the steps: 27-44 micrometres off. A straight line passes
+    # through its intervals, so its curvature no longer counts and it is joined: 1.2-3.0.
+    profile, y, z = _validation_points(case_id, run, 2, "uic519-rail-A")
+    grid, zg = prepare_points(y, z, "adaptive", 0.025)
+    ys = np.linspace(12.5, 16.5, 41)
+    assert np.abs(np.interp(ys, grid, zg) - profile.z_mm(ys)).max() < 0.005
+
+
+def test_interval_fit_keeps_its_best_step_when_the_steps_cycle():
+    # The left rail of case 4 run 8: with the short pieces at the R80 vertex joined (26
+    # micrometres off at the vertex before), the Newton steps of the interval fit cycle
+    # between active sets (a piece without weight inside its intervals swings free in one
+    # step and is pulled back in the next), and the last step left the crown up to 75
+    # micrometres below the profile at y = 12 (tan(gamma_e) of case 4 off by 0.22). The
+    # step with the lowest objective: 3.
+    profile, y, z = _validation_points(4, 8, 3, "uic519-rail-A")
+    grid, zg = prepare_points(y, z, "adaptive", 0.025)
+    t = np.linspace(-5.0, 20.0, 51)
+    assert np.abs(np.interp(t, grid, zg) - profile.z_mm(t)).max() < 0.006

@@ -90,9 +90,32 @@ method finds those junctions in the data and smooths hard between them:
    bent towards its grid level; case 4 passed 18 of 20 runs at best); joining a
    one-level piece with a continuous tangent (a junction 0.1 mm off tilts wheel I's flat
    by 8e-4); re-testing every junction on the intervals (drops real curvature jumps; case
-   5 fell to 13 of 20). Left open: around the vertex of an arc the snapped points stay on
-   one level and their error follows the arc, which the junction tests can read as a
-   curvature jump (rail A's R80 vertex at y = 14.3, where case 1 has its contact).
+   5 fell to 13 of 20).
+
+   Around the vertex of an arc the snapped points stay on one level and then step, and
+   the junction tests can read the step as a junction (rail A's R80 vertex at y = 14.3,
+   where case 1 has its contact: a spurious curvature jump or kink 1.5-2.5 mm from the
+   real R300/R80 junction at 13.1). The short piece between them is harmless once it is
+   joined, but the staircase curves its pilot fit (R 9-15 mm), so it counted as a tight
+   arc and stayed apart from both neighbours, free to follow the steps (27-44 micrometres
+   off). On grid data a piece's curvature therefore counts for the joins only where it
+   shows on the grid (:func:`_resolved_on_grid`): where a straight line does not pass
+   through the points' intervals (cell ``g_y |n_y| + g_z |n_z|`` along the normal; the
+   drop of the squared distance from the intervals, line against quadratic, above
+   :data:`BREAK_THRESHOLD` sigma^2). The tight arcs of flange and gauge corner are
+   pieces of several mm and are not affected; the spurious vertex junction stays, but
+   joined (1-3 micrometres). The Newton steps of the interval fit can cycle between
+   active sets (a piece without weight inside its intervals swings free in one step and
+   is pulled back in the next; rail A of case 4 run 8 then ended 75 micrometres off):
+   the step with the lowest objective is kept. Tried and dropped: testing kinks on the
+   intervals and joining those a line passes (at spacing 0.25 the real kinks at y = 30
+   of wheel B fall below the threshold; 3 runs more failed there); a line search on the
+   Newton steps (stops early on the flat directions, higher objective than the best
+   full step). Measured, grid-yz-both 0.05 mm at spacing 0.1, 20 runs x 9 cases: 180 of
+   180 per wheel and 180 of 180 per profile (before: 178 and 178); grid-z-both 177 of
+   180 (173), grid-yz-rail 180 (179); at spacing 0.25 grid-yz-both 0.05 175 of 180 (176:
+   case 7 run 17 at 0.066 now out, cases 5 and 9 out as before). Random errors and real
+   data detect no grid: their results are unchanged, bit for bit.
 
 The smoothing strength follows from the device's error (``error_mm``, the bound of a
 uniform error, standard deviation ``error_mm / sqrt(3)``; for a digitising grid of

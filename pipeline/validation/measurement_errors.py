@@ -53,10 +53,19 @@ squares on the snapped points kept that offset (grid-yz-both 0.05 mm, per wheel:
 passed 7 of 20 runs). The flat's height is not lost, though: it is tangent to the R120 arc
 at y = 5, and the arc's crossings of the grid midlines fix the arc. Fitting the points as
 intervals (:func:`~pipeline.measurement.smoothing.fit_within_grid`) brings case 4 through
-20 of 20 runs; grid-yz-both 0.05 mm at spacing 0.1 passes 178 of 180 per wheel (case 1
-run 8, a spurious junction at the R80 vertex of the rail, tan(gamma_e) 0.074 at yhat =
-1 mm; case 7 run 18, its contact jump early: 0.347 at yhat = 4.9 mm against 0.340) and
-178 of 180 per profile (case 1 runs 8 and 19, which least squares failed too).
+20 of 20 runs. At the vertex of the rail's R80 arc (y = 14.3, the contact of case 1) the
+snapped points stay on one level, the junction tests put a spurious junction next to the
+real one, and the short piece between them, curved only by its staircase, was kept apart
+and followed the steps (case 1 run 8: tan(gamma_e) 0.074 at yhat = 1 mm; case 7 run 18
+per wheel and case 1 run 19 per profile the same on the rail). A piece's curvature now
+counts only where it shows on the grid, and the interval fit keeps its best Newton step
+(module notes of :mod:`~pipeline.measurement.smoothing`, step 5): grid-yz-both 0.05 mm at
+spacing 0.1 passes 180 of 180 per wheel and 180 of 180 per profile (before 178 and 178),
+random-yz-both 0.025 mm 180 of 180 (unchanged, bit for bit). Case 7 stays sensitive: its
+contact jump (|y| = 2.5 mm) lies within micrometres of a step of the contact table, and
+profile errors of 1-2 micrometres move it by one step (0.1 mm). In run 18 both sides
+jumped a step early before (0.347 at yhat = 4.9 mm against 0.340); now only the right
+side does (0.281).
 """
 
 from __future__ import annotations
