@@ -500,8 +500,9 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
 
         # The objective is convex but only piecewise quadratic: the Newton steps can cycle
         # between active sets (a piece without weight inside its intervals swings free in
-        # one step and is pulled back in the next, wheel A's flat 0.2 mm off its intervals).
-        # The step with the lowest objective is kept; where the steps settle, the last.
+        # one step and is pulled back in the next; rail A of case 4 run 8 ended 75
+        # micrometres off). The step with the lowest objective is kept; where the steps
+        # settle, that is the last.
         best = (objective(f), f)
         active = None
         for _ in range(iterations):
