@@ -90,9 +90,32 @@ method finds those junctions in the data and smooths hard between them:
    bent towards its grid level; case 4 passed 18 of 20 runs at best); joining a
    one-level piece with a continuous tangent (a junction 0.1 mm off tilts wheel I's flat
    by 8e-4); re-testing every junction on the intervals (drops real curvature jumps; case
-   5 fell to 13 of 20). Left open: around the vertex of an arc the snapped points stay on
-   one level and their error follows the arc, which the junction tests can read as a
-   curvature jump (rail A's R80 vertex at y = 14.3, where case 1 has its contact).
+   5 fell to 13 of 20).
+
+   Around the vertex of an arc the snapped points stay on one level and then step, and
+   the junction tests can read the step as a junction (rail A's R80 vertex at y = 14.3,
+   where case 1 has its contact: a spurious curvature jump or kink 1.5-2.5 mm from the
+   real R300/R80 junction at 13.1). The short piece between them is harmless once it is
+   joined, but the staircase curves its pilot fit (R 9-15 mm), so it counted as a tight
+   arc and stayed apart from both neighbours, free to follow the steps (27-44 micrometres
+   off). On grid data a piece's curvature therefore counts for the joins only where it
+   shows on the grid (:func:`_resolved_on_grid`): where a straight line does not pass
+   through the points' intervals (cell ``g_y |n_y| + g_z |n_z|`` along the normal; the
+   drop of the squared distance from the intervals, line against quadratic, above
+   :data:`BREAK_THRESHOLD` sigma^2). The tight arcs of flange and gauge corner are
+   pieces of several mm and are not affected; the spurious vertex junction stays, but
+   joined (1-3 micrometres). The Newton steps of the interval fit can cycle between
+   active sets (a piece without weight inside its intervals swings free in one step and
+   is pulled back in the next; rail A of case 4 run 8 then ended 75 micrometres off):
+   the step with the lowest objective is kept. Tried and dropped: testing kinks on the
+   intervals and joining those a line passes (at spacing 0.25 the real kinks at y = 30
+   of wheel B fall below the threshold; 3 runs more failed there); a line search on the
+   Newton steps (stops early on the flat directions, higher objective than the best
+   full step). Measured, grid-yz-both 0.05 mm at spacing 0.1, 20 runs x 9 cases: 180 of
+   180 per wheel and 180 of 180 per profile (before: 178 and 178); grid-z-both 177 of
+   180 (173), grid-yz-rail 180 (179); at spacing 0.25 grid-yz-both 0.05 175 of 180 (176:
+   case 7 run 17 at 0.066 now out, cases 5 and 9 out as before). Random errors and real
+   data detect no grid: their results are unchanged, bit for bit.
 
 The smoothing strength follows from the device's error (``error_mm``, the bound of a
 uniform error, standard deviation ``error_mm / sqrt(3)``; for a digitising grid of
@@ -478,6 +501,18 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
         if level_pieces:
             _level_pieces(q, edges, lam, joins, kinds, slope, inside)
         f = out[c]
+
+        def objective(f):
+            gap = np.maximum(f - hi, 0.0) + np.maximum(lo - f, 0.0)
+            return (gap @ gap + inside @ (f - q) ** 2
+                    + _penalty_value(f, lam, joins, kinds, slope))
+
+        # The objective is convex but only piecewise quadratic: the Newton steps can cycle
+        # between active sets (a piece without weight inside its intervals swings free in
+        # one step and is pulled back in the next; rail A of case 4 run 8 ended 75
+        # micrometres off). The step with the lowest objective is kept; where the steps
+        # settle, that is the last.
+        best = (objective(f), f)
         active = None
         for _ in range(iterations):
             above, below = f > hi, f < lo
@@ -489,9 +524,34 @@ def fit_within_grid(data, fit, resolution, lam, breaks=(), joins=(), join_kinds=
             outside = above | below
             weights = np.where(outside, 1.0 + inside, inside)
             target = np.where(outside, (edge + inside * q) / (1.0 + inside), q)
-            f = whittaker(target[None, :], lam, joins, kinds, weights=weights, slope=slope)[0]
-        out[c] = f
+            try:
+                f = whittaker(target[None, :], lam, joins, kinds, weights=weights,
+                              slope=slope)[0]
+            except np.linalg.LinAlgError:
+                # Points with no weight that nothing else holds (a level piece cut off by
+                # kinks on a coarse grid) make the step singular: keep the best so far.
+                break
+            value = objective(f)
+            if value <= best[0]:
+                best = (value, f)
+        out[c] = best[1]
     return out
+
+
+def _penalty_value(f, lam, joins, kinds, slope):
+    """The penalty of :func:`whittaker` (third differences, first differences, joins) at
+    the curve ``f``."""
+    third = np.convolve(f, _THIRD_DIFFERENCE[::-1], mode="valid")
+    value = np.broadcast_to(lam, third.shape) @ third**2
+    value += slope @ np.diff(f) ** 2
+    weight = _JOIN_WEIGHT * max(1.0, float(np.max(lam)))
+    for b, kind in zip(joins, kinds):
+        start = b - 2
+        if start < 0 or start + 6 > f.size:
+            continue
+        for row in (_JOIN_VALUE, _JOIN_SLOPE) if kind == CURVATURE_JUMP else (_JOIN_VALUE,):
+            value += weight * (row @ f[start:start + 6]) ** 2
+    return float(value)
 
 
 def _level_pieces(q, edges, lam, joins, kinds, slope, inside):
@@ -552,6 +612,55 @@ def _piece_max(values, edges, reach):
     return maximum_filter1d(spread_out, 2 * reach + 1)[at]
 
 
+def _resolved_on_grid(kappa, edges, data, normal, resolution, sigma):
+    """Per point: whether the curvature of its piece shows on a digitising grid.
+
+    The snapped points of a short piece make a staircase, and the pilot fit of a staircase
+    curves however straight the profile is. The curvature counts where a straight line
+    does not pass through the points' intervals (cell ``g_y |n_y| + g_z |n_z|`` along the
+    normal): the drop of the squared distance from the intervals, line against quadratic,
+    above :data:`BREAK_THRESHOLD` sigma^2; pieces that turn by :data:`REFINE_TURN_RAD` or
+    more are curved in any case."""
+    out = np.ones(kappa.size, dtype=bool)
+    for a, b in zip(edges[:-1], edges[1:]):
+        turn = abs(normal[0, a] * normal[1, b - 1] - normal[1, a] * normal[0, b - 1])
+        if b - a < 4 or turn >= REFINE_TURN_RAD:
+            continue
+        mid = (a + b) // 2
+        nb = normal[:, mid]
+        w = nb[0] * (data[0, a:b] - data[0, mid]) + nb[1] * (data[1, a:b] - data[1, mid])
+        half = 0.5 * (resolution[0] * abs(nb[0]) + resolution[1] * abs(nb[1]))
+        x = (np.arange(a, b) - mid) / (b - a)
+        line = _interval_residual(np.vander(x, 2, increasing=True), w, half)
+        arc = _interval_residual(np.vander(x, 3, increasing=True), w, half)
+        out[a:b] = line - arc >= BREAK_THRESHOLD * sigma**2
+    return out
+
+
+def _interval_residual(design, w, half, inside_weight=GRID_INSIDE_WEIGHT, iterations=GRID_ITERATIONS):
+    """Sum of squared distances of ``design @ beta`` from the intervals ``w +/- half``,
+    minimised over beta (Newton steps on the points outside, as :func:`fit_within_grid`;
+    the lowest value of the steps, should they cycle)."""
+    lo, hi = w - half, w + half
+    beta = np.linalg.lstsq(design, w, rcond=None)[0]
+    state, best = None, np.inf
+    for _ in range(iterations):
+        f = design @ beta
+        above, below = f > hi, f < lo
+        d = np.maximum(f - hi, 0.0) + np.maximum(lo - f, 0.0)
+        best = min(best, float(d @ d))
+        now = np.concatenate((above, below))
+        if state is not None and np.array_equal(now, state):
+            break
+        state = now
+        root = np.sqrt(np.where(above | below, 1.0, inside_weight))
+        target = np.where(above, hi, np.where(below, lo, w))
+        beta = np.linalg.lstsq(design * root[:, None], target * root, rcond=None)[0]
+    return best
+
+
+
+
 def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     """Smoothed points of a measured profile (method ``adaptive``), in measuring order.
 
@@ -600,12 +709,16 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
                                for a, b in zip(edges[:-1], edges[1:])]))
     lam = np.where(cut, 0.0, penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s))
 
-    near = max(1, int(round(2.0 / s)))
-    join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
-            and kappa[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
-    f = whittaker(data, lam, breaks[join], kinds[join])
     grid = [detect_grid(row) for row in data]
     grid = [g if 0.5 * g >= GRID_SHARE * error_mm else 0.0 for g in grid]
+    kappa_join = kappa
+    if any(grid):  # a tight arc must show on the grid to keep its pieces apart
+        shown = _resolved_on_grid(kappa, edges, data, normal, grid, sigma)
+        kappa_join = np.where(shown, kappa, 0.0)
+    near = max(1, int(round(2.0 / s)))
+    join = [k for k, b in enumerate(breaks) if kinds[k] == CURVATURE_JUMP
+            and kappa_join[max(0, b - near):b + near + 2].max() < 1.0 / JOIN_RADIUS_MM]
+    f = whittaker(data, lam, breaks[join], kinds[join])
     if any(grid):  # a digitising grid: the points are intervals, not noisy values
         f = fit_within_grid(data, f, grid, lam, breaks, breaks[join], kinds[join])
     if details:
