@@ -100,7 +100,7 @@ def file_checksum(path):
 
 def read_profiles(path):
     """All profiles of one file: ``[(points, metadata), ...]``."""
-    if Path(path).suffix.lower() in PARQUET_SUFFIXES:
+    if os.path.splitext(path)[1].lower() in PARQUET_SUFFIXES:
         return read_parquet_profiles(path)
     return [read_profile(path)]
 
@@ -108,7 +108,6 @@ def read_profiles(path):
 def index_file(path):
     """``(checksum, profiles, reject)`` of one file: ``profiles`` as :func:`read_profiles`
     gives them (empty when unreadable), ``reject`` the reason it is unreadable or None."""
-    path = Path(path)  # parsed once: the readers take it apart again and again
     checksum = file_checksum(path)
     try:
         return checksum, read_profiles(path), None

@@ -23,6 +23,7 @@ Parquet points table       ``.parquet``, ``.pq``       :func:`read_points_parque
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -68,7 +69,7 @@ def read_profile(path):
         Missing or empty file, content none of the readers recognises, or whatever the
         chosen reader refuses.
     """
-    reader = READERS.get(Path(path).suffix.lower()) or _sniff(path)
+    reader = READERS.get(os.path.splitext(path)[1].lower()) or _sniff(path)
     return reader(path)
 
 

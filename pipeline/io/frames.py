@@ -40,8 +40,9 @@ are in this frame already.
 
 from __future__ import annotations
 
+import os
 import re
-from pathlib import Path
+import stat
 
 import numpy as np
 
@@ -65,14 +66,20 @@ _KIND_WORDS = {"wheel": "wheel", "whl": "wheel", "rail": "rail", "ban": "rail"}
 
 # -- raw input ---------------------------------------------------------------------------
 
+def _stem(path):
+    """The file name without its extension (plain string work: paths are read by the million)."""
+    return os.path.splitext(os.path.basename(path))[0]
+
+
 def check_file(path):
     """Raise :class:`InputError` unless ``path`` is an existing, non-empty file."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(path, "no such file")
-    if not path.is_file():
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    if not stat.S_ISREG(info.st_mode):
         raise InputError(path, "not a file")
-    if path.stat().st_size == 0:
+    if info.st_size == 0:
         raise InputError(path, "file is empty")
 
 
@@ -80,7 +87,8 @@ def read_bytes(path):
     """The bytes of ``path``; :class:`InputError` if it is missing, empty or unreadable."""
     check_file(path)
     try:
-        return Path(path).read_bytes()
+        with open(path, "rb") as stream:
+            return stream.read()
     except OSError as err:
         raise InputError(path, f"cannot be read ({err.strerror})") from None
 
@@ -121,13 +129,13 @@ def side_of(text):
 
 def side_from_name(path):
     """The side named by a word ``left`` or ``right`` in the file name, else None."""
-    found = set(re.split(r"[^a-z]+", Path(path).stem.lower())) & {"left", "right"}
+    found = set(re.split(r"[^a-z]+", _stem(path).lower())) & {"left", "right"}
     return found.pop() if len(found) == 1 else None
 
 
 def kind_from_name(path):
     """``"wheel"`` or ``"rail"`` from a word in the file name (wheel, whl, rail, ban), else None."""
-    words = re.split(r"[^a-z]+", Path(path).stem.lower())
+    words = re.split(r"[^a-z]+", _stem(path).lower())
     found = {_KIND_WORDS[w] for w in words if w in _KIND_WORDS}
     return found.pop() if len(found) == 1 else None
 

@@ -51,9 +51,9 @@ flange tip at the largest z.
 from __future__ import annotations
 
 import io
+import os
 import re
 from datetime import datetime
-from pathlib import Path
 
 import numpy as np
 
@@ -304,7 +304,7 @@ def _int_field(fields, key, path):
 def _kind(path, fields, points):
     """From the extension, else from wheel-only header keys or a ``Rail`` key, else from
     the width of the profile (:func:`pipeline.io.frames.infer_kind`)."""
-    suffix = Path(path).suffix.lower()
+    suffix = os.path.splitext(path)[1].lower()
     if suffix in (".whl", ".ban"):
         return "wheel" if suffix == ".whl" else "rail"
     keys = {k.lower() for k in fields}
