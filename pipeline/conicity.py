@@ -195,8 +195,10 @@ def _turning_points(f, yhat):
         return bottom - k, bottom + j - 1
 
     def width(energy, cell_a, cell_b):
-        a = f.level_crossing(energy, cell_a)
-        b = f.level_crossing(energy, cell_b)
+        n = np.size(energy)  # both turning points in one pass over the cells
+        both = f.level_crossing(np.concatenate((energy, energy)),
+                                np.concatenate((cell_a, cell_b)))
+        a, b = both[:n], both[n:]
         return a, b, b - a
 
     levels = np.unique(np.concatenate((right_env, left_env)))

@@ -82,6 +82,14 @@ class _Workers:
             from distributed import Client
 
             self._client = Client(self.scheduler)
+        else:
+            context = multiprocessing.get_context(dask.config.get("multiprocessing.context",
+                                                                  "spawn"))
+            self._pool = ProcessPoolExecutor(max_workers=self.count, mp_context=context)
+            # Start the workers now: they import the package while the driver recovers the
+            # output folder and lists the inputs.
+            for _ in range(self.count):
+                self._pool.submit(os.getpid)
         return self
 
     def __exit__(self, *exc):
@@ -108,11 +116,6 @@ class _Workers:
             if progress:
                 show(futures)
             return self._client.gather(futures)
-        if self._pool is None:
-            context = multiprocessing.get_context(dask.config.get("multiprocessing.context",
-                                                                  "spawn"))
-            self._pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1,
-                                             mp_context=context)
         if progress:
             from dask.diagnostics import ProgressBar
 

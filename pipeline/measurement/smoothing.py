@@ -429,11 +429,13 @@ def detect_grid(values, tolerance_mm=GRID_TOLERANCE_MM, max_divisor=8):
     if d.size < 10:
         return 0.0
     smallest = float(d.min())
+    head = d[:32]  # most candidates fail on the first differences already
     for m in range(1, max_divisor + 1):
         g = smallest / m
         if g < 10 * tolerance_mm:
             break
-        if np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm):
+        if (np.all(np.abs(head - g * np.round(head / g)) <= tolerance_mm)
+                and np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm)):
             # Equal steps and no repeated value: a sampling step (points exported at a
             # fixed y spacing), not a grid the values were snapped to.
             if d.size == v.size - 1 and np.unique(np.round(d / g)).size == 1:
