@@ -111,11 +111,12 @@ method finds those junctions in the data and smooths hard between them:
    intervals and joining those a line passes (at spacing 0.25 the real kinks at y = 30
    of wheel B fall below the threshold; 3 runs more failed there); a line search on the
    Newton steps (stops early on the flat directions, higher objective than the best
-   full step). Measured, grid-yz-both 0.05 mm at spacing 0.1, 20 runs x 9 cases: 180 of
-   180 per wheel and 180 of 180 per profile (before: 178 and 178); grid-z-both 177 of
-   180 (173), grid-yz-rail 180 (179); at spacing 0.25 grid-yz-both 0.05 175 of 180 (176:
-   case 7 run 17 at 0.066 now out, cases 5 and 9 out as before). Random errors and real
-   data detect no grid: their results are unchanged, bit for bit.
+   full step); a step whose system is singular (a coarse grid can leave a level piece
+   with no weight that nothing holds) ends the fit with the best step so far. Measured
+   in the full validation on this code, 20 runs x 9 cases at spacing 0.1: grid-yz-both
+   0.05 mm 180 of 180 per wheel and 180 of 180 per profile, grid-z-both 180, grid-yz-rail
+   180, grid-yz-wheel 180; at spacing 0.25 grid-yz-both 0.05 175 of 180 (cases 5, 7, 9).
+   Random errors and real data detect no grid: their results are unchanged, bit for bit.
 
 The smoothing strength follows from the device's error (``error_mm``, the bound of a
 uniform error, standard deviation ``error_mm / sqrt(3)``; for a digitising grid of

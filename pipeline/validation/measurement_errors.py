@@ -60,8 +60,8 @@ and followed the steps (case 1 run 8: tan(gamma_e) 0.074 at yhat = 1 mm; case 7 
 per wheel and case 1 run 19 per profile the same on the rail). A piece's curvature now
 counts only where it shows on the grid, and the interval fit keeps its best Newton step
 (module notes of :mod:`~pipeline.measurement.smoothing`, step 5): grid-yz-both 0.05 mm at
-spacing 0.1 passes 180 of 180 per wheel and 180 of 180 per profile (before 178 and 178),
-random-yz-both 0.025 mm 180 of 180 (unchanged, bit for bit). Case 7 stays sensitive: its
+spacing 0.1 passes 180 of 180 per wheel and 180 of 180 per profile (the full validation
+on this code, 425 s), random-yz-both 0.025 mm 180 of 180. Case 7 stays sensitive: its
 contact jump (|y| = 2.5 mm) lies within micrometres of a step of the contact table, and
 profile errors of 1-2 micrometres move it by one step (0.1 mm). In run 18 both sides
 jumped a step early before (0.347 at yhat = 4.9 mm against 0.340); now only the right
