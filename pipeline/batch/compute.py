@@ -126,9 +126,9 @@ def _task(run_id, task_id, units, out_dir, compute_unit):
 
 
 def fleet_task(run_id, task_id, units, records_file, config, out_dir):
-    """Compute the wheelsets of ``units`` (their profiles are rows of the records table at
+    """Compute the wheelsets of ``units`` (their profiles are record batch ``task_id`` of
     ``records_file``) on the configured rail for every load case."""
-    units = with_records(units, records_file)
+    units = with_records(units, records_file, task_id)
     rail_right = _profile(config.rail_right, "rail", config.smoothing, config.error_mm)
     rail_left = _profile(config.rail_left, "rail", config.smoothing, config.error_mm)
     return _task(run_id, task_id, units, out_dir, lambda unit, tables, cache: _fleet_unit(
@@ -193,9 +193,9 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
 
 
 def survey_task(run_id, task_id, units, records_file, config, out_dir):
-    """Compute the rail cross-sections of ``units`` (their profiles are rows of the records
-    table at ``records_file``) with every reference wheelset."""
-    units = with_records(units, records_file)
+    """Compute the rail cross-sections of ``units`` (their profiles are record batch
+    ``task_id`` of ``records_file``) with every reference wheelset."""
+    units = with_records(units, records_file, task_id)
     references = [(spec, _profile(spec.right, "wheel", config.smoothing, config.error_mm),
                    _profile(spec.left, "wheel", config.smoothing, config.error_mm))
                   for spec in config.reference_wheelsets]

@@ -141,6 +141,29 @@ def index_files(paths, points_file):
             pa.Table.from_pydict(records, schema=RECORDS_SCHEMA))
 
 
+def index_into(paths, folder, number):
+    """:func:`index_files` for an indexing task: the points and both index tables go to
+    ``folder`` (``points-``, ``files-`` and ``records-<number>``); returns the tables' paths.
+
+    The driver reads the tables from there into Arrow memory, rather than from the task's
+    pickled result, whose buffers would each keep their share of the message alive."""
+    files, records = index_files(paths, Path(folder) / f"points-{number:05d}.npz")
+    out = []
+    for name, table in (("files", files), ("records", records)):
+        path = Path(folder) / f"{name}-{number:05d}.arrow"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
+            writer.write_table(table)
+        out.append(str(path))
+    return tuple(out)
+
+
+def read_table(path):
+    """An Arrow IPC file written by :func:`index_into`, read into memory."""
+    with pa.OSFile(str(path), "rb") as source:
+        return pa.ipc.open_file(source).read_all()
+
+
 def _typed_key(key, value):
     if value is None:
         return None

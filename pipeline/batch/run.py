@@ -33,10 +33,11 @@ import pyarrow.parquet as pq
 
 from .. import __version__
 from .compute import fleet_task, survey_task
-from .inputs import FILES_SCHEMA, RECORDS_SCHEMA, discover, index_files, read_reject_key
+from .inputs import (FILES_SCHEMA, RECORDS_SCHEMA, discover, index_into, read_reject_key,
+                     read_table)
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
-from .units import rail_units, save_records, unit_files, wheelset_units
+from .units import rail_units, save_task_records, unit_files, wheelset_units
 
 #: Files per indexing task: at least this many, at most ``FILES_PER_TASK_MAX``, and at
 #: least 4 tasks per worker where the archive allows. Every task returns two Arrow tables,
@@ -211,13 +212,14 @@ def _run(config, out_dir, scheduler, workers, progress):
     scratch = store.scratch(run_id)
     per_task = int(np.clip(len(files) // (4 * workers.count), FILES_PER_TASK,
                            FILES_PER_TASK_MAX))
-    indexed = workers.compute([dask.delayed(index_files)(c, str(scratch / f"points-{i:05d}.npz"))
+    indexed = workers.compute([dask.delayed(index_into)(c, str(scratch), i)
                                for i, c in enumerate(_chunks(files, per_task))])
     inputs = len(files)
     del files  # the index tables hold the paths from here on
-    file_index = pa.concat_tables([f for f, _ in indexed] or [FILES_SCHEMA.empty_table()])
-    records = pa.concat_tables([r for _, r in indexed] or [RECORDS_SCHEMA.empty_table()])
-    del indexed
+    file_index = pa.concat_tables([read_table(f) for f, _ in indexed]
+                                  or [FILES_SCHEMA.empty_table()])
+    records = pa.concat_tables([read_table(r) for _, r in indexed]
+                               or [RECORDS_SCHEMA.empty_table()])
     rejects = []
     unreadable = file_index.filter(pc.is_valid(file_index.column("reject")))
     for path, checksum, reason in zip(*(unreadable.column(k).to_pylist()
@@ -246,7 +248,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     # The tasks read their units' rows from the scratch folder: the driver keeps no copies.
     records_file = scratch / "records.arrow"
     scratch.mkdir(parents=True, exist_ok=True)
-    save_records(records, records_file)
+    save_task_records(records, chunks, records_file)
     del records
     results = workers.compute([dask.delayed(task)(run_id, i, c, str(records_file), config,
                                                   str(out_dir))

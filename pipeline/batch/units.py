@@ -20,7 +20,7 @@ from ..errors import InputError
 from .inputs import records_of
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Unit:
     """Profiles computed together: the sections of one wheelset's two wheels, or the rail
     profile(s) of one chainage. ``rows`` are its profiles' rows in the records table (in the
@@ -38,7 +38,7 @@ class Unit:
         return sorted({r.path for r in self.records})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class UnitReject:
     """Profiles that make no unit (rows of the records table), with the reason."""
 
@@ -62,12 +62,12 @@ def unit_files(table, rows):
     return sorted(set(table.column("path").take(list(rows)).to_pylist()))
 
 
-def with_records(units, records_file):
-    """``units`` (rows into the records table saved at ``records_file``, Arrow IPC) with their
-    records, for a task: the file is memory-mapped and only the units' rows are read."""
-    with pa.memory_map(str(records_file)) as source:
-        table = pa.ipc.open_file(source).read_all()
-        records = records_of(table.take([r for unit in units for r in unit.rows]))
+def with_records(units, records_file, batch):
+    """``units`` with their records, for a task: its rows are record batch ``batch`` of the
+    Arrow IPC file ``records_file`` (:func:`save_task_records`), read alone."""
+    with pa.OSFile(str(records_file), "rb") as source:
+        records = records_of(pa.Table.from_batches(
+            [pa.ipc.open_file(source).get_batch(batch)]))
     out, start = [], 0
     for unit in units:
         n = len(unit.rows)
@@ -77,10 +77,13 @@ def with_records(units, records_file):
     return out
 
 
-def save_records(table, records_file):
-    """Save the records table for the tasks (:func:`with_records`), Arrow IPC."""
+def save_task_records(table, chunks, records_file):
+    """Write each chunk's rows of the records table as one record batch of ``records_file``
+    (Arrow IPC), batch i for chunk i, so that a task reads its own rows and nothing else."""
     with pa.OSFile(str(records_file), "wb") as sink, pa.ipc.new_file(sink, table.schema) as out:
-        out.write_table(table)
+        for units in chunks:
+            rows = np.concatenate([unit.rows for unit in units])
+            out.write_table(table.take(rows).combine_chunks())  # one chunk: one batch
 
 
 def _codes(table, column):
@@ -146,7 +149,7 @@ def wheelset_units(table):
             continue
         month = key[3][:7] or "unknown"
         units.append(Unit(key, (("fleet", key[0]), ("month", month)), checksum,
-                          rows=tuple(members)))
+                          rows=np.array(members, dtype=np.int32)))
     return units, rejects
 
 
@@ -193,5 +196,5 @@ def rail_units(table, section_length_m=100.0):
                                       f"{len(members)} profiles of one rail at chainage {key[3]}"))
             continue
         units.append(Unit(key, (("line", key[0] or "unknown"), ("section", key[2])),
-                          unit_checksum(table, members), rows=tuple(members)))
+                          unit_checksum(table, members), rows=np.array(members, dtype=np.int32)))
     return units, rejects
