@@ -1,5 +1,6 @@
 """Batch runs: rows, idempotent reruns, kill and resume, a real dask.distributed cluster."""
 
+import json
 import os
 import signal
 import subprocess
@@ -343,3 +344,56 @@ def test_a_re_exported_rail_profile_replaces_its_cross_section(tmp_path):
     assert len(after["summary"]) == len(before["summary"]) == 22
     assert after["summary"]["unit_checksum"].nunique() == 11
     assert len(after["sections"]) == 2 and (after["sections"]["profiles"] == 11).all()
+
+
+def test_an_unreadable_input_is_a_reject_not_a_stop(tmp_path):
+    archive = fleet_archive(tmp_path / "archive", vehicles=1, axles=1)
+    (archive / "gone.csv").symlink_to(tmp_path / "nowhere.csv")  # a dangling link
+    cfg = config(tmp_path / "fleet.toml", "fleet", [archive])
+    summary = run_job(load_config(cfg), tmp_path / "out")
+    assert summary.new_units == 1
+    reasons = {r["input"].rsplit("/", 1)[-1]: r["reason"] for r in summary.rejects}
+    assert reasons["gone.csv"].startswith("cannot be read")
+
+
+def test_a_commit_record_of_the_earlier_layout_is_rolled_forward(fleet, tmp_path):
+    import json
+    import shutil
+    _, _, out, _ = fleet
+    victim = tmp_path / "old"
+    shutil.copytree(out, victim)
+    run = sorted((victim / "runs").glob("part-*.parquet"))[0]
+    run_id = run.stem.removeprefix("part-")
+    staging = victim / "_staging" / run_id
+    moved = []
+    for p in [p for p in victim.rglob(f"part-{run_id}*.parquet") if "runs" not in p.parts]:
+        rel = p.relative_to(victim)
+        (staging / rel).parent.mkdir(parents=True, exist_ok=True)
+        p.rename(staging / rel)
+        moved.append(str(rel))
+    row = pd.read_parquet(run).iloc[0].to_dict()
+    run.unlink()
+    (staging / "COMMIT").write_text(json.dumps({"files": moved, "run": {
+        k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in row.items()}}, default=str))
+    rolled, _ = OutputStore(victim).recover()
+    assert rolled == [run_id]
+    for name in TABLES:
+        pd.testing.assert_frame_equal(tables(victim)[name], tables(out)[name])
+
+
+def test_rail_profiles_placed_by_file_are_replaced_by_their_re_export(tmp_path):
+    archive = line_archive(tmp_path / "line", sections=(3,))
+    for meta in archive.glob("*.json"):  # a survey that names its section, no chainages
+        text = json.loads(meta.read_text())
+        del text["chainage_m"]
+        meta.write_text(json.dumps({**text, "section": "S1"}))
+    cfg = config(tmp_path / "survey.toml", "survey", [archive])
+    out = tmp_path / "out"
+    first = run_job(load_config(cfg), out)
+    export = sorted(archive.glob("*.csv"))[0]
+    export.write_text("\n".join(export.read_text().splitlines()[:-1]) + "\n")
+    second = run_job(load_config(cfg), out)
+    assert second.new_units == 1
+    summary = pd.read_parquet(out / "summary")
+    assert summary["unit_checksum"].nunique() == first.new_units == 6
+    assert len(pd.read_parquet(out / "sections")) == 2  # one section, two load cases

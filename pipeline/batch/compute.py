@@ -77,13 +77,10 @@ class _Tables:
             bucket[k].append(v if np.ndim(v) else [v] * n)
 
     def stage(self, store, run_id, task_id):
-        written = 0
         for (table, partition), columns in self.rows.items():
             name = f"part-{run_id}-{task_id:05d}.parquet"
             store.stage_table(run_id, table[0], table[1], dict(partition), name,
                               {k: _joined(chunks) for k, chunks in columns.items()})
-            written += 1
-        return written
 
 
 def _joined(chunks):

@@ -57,8 +57,6 @@ class InputRecord:
     points_file: str
     slot: int
 
-    def get(self, key, default=None):
-        return dict(self.keys).get(key, default)
 
 
 def discover(inputs):
@@ -108,7 +106,10 @@ def read_profiles(path):
 def index_file(path):
     """``(checksum, profiles, reject)`` of one file: ``profiles`` as :func:`read_profiles`
     gives them (empty when unreadable), ``reject`` the reason it is unreadable or None."""
-    checksum = file_checksum(path)
+    try:
+        checksum = file_checksum(path)
+    except OSError as err:  # a dangling link, a file gone since it was listed, no permission
+        return "", [], f"cannot be read ({err.strerror})"
     try:
         return checksum, read_profiles(path), None
     except InputError as err:

@@ -7,7 +7,9 @@
    rejects a committed run already handled (by content checksum): a rerun does nothing.
 4. Compute the new units in parallel, partitioned per fleet (fleet runs) or per line section
    (surveys), each task staging its own Parquet files.
-5. Commit: rejects table, the run's row in ``runs``, then (surveys) the section statistics.
+5. Commit: rejects table, the files of earlier units that new ones measure again rewritten
+   without them (a late section file), the run's row in ``runs``, then (surveys) the
+   section statistics.
 
 The default scheduler is dask's local process pool (nothing to start). With ``scheduler`` set
 to the address of a running ``dask.distributed`` scheduler the same run goes to that cluster
@@ -40,8 +42,9 @@ from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_task_records, unit_files, wheelset_units
 
 #: Files per indexing task: at least this many, at most ``FILES_PER_TASK_MAX``, and at
-#: least 4 tasks per worker where the archive allows. Every task returns two Arrow tables,
-#: whose fixed size (a schema, column objects) would add up over small tasks.
+#: least 4 tasks per worker where the archive allows. Every task writes two Arrow tables
+#: that the driver reads back, whose fixed size (a schema, column objects) would add up
+#: over small tasks.
 FILES_PER_TASK = 64
 FILES_PER_TASK_MAX = 512
 
@@ -62,8 +65,6 @@ class RunSummary:
         return (f"run {self.run_id}: {self.inputs} input files, {self.new_units} new units, "
                 f"{self.pairs} pairs computed, {len(self.rejects)} rejects, "
                 f"{self.seconds:.1f} s")
-
-
 
 
 def _chunks(items, size):
@@ -142,17 +143,16 @@ def _measurement(job, row):
     day = str(row["measured_at"])[:10] if row["measured_at"] is not None else ""
     if job == "fleet":
         return (row["vehicle"], row["axle"], day)
-    if row["chainage_m"] is None:
-        return None
+    if row["chainage_m"] is None:  # placed by its file: the one source file is the place
+        return (row["track"] or "", row["source_files"][0], day) \
+            if len(row["source_files"]) == 1 else None
     return (row["track"] or "", round(float(row["chainage_m"]), 1), day)
 
 
 def _unit_measurement(job, unit):
     if job == "fleet":
         return unit.key[1], unit.key[2], unit.key[3]
-    if not isinstance(unit.key[3], float):
-        return None  # no chainage: placed by its file alone
-    return unit.key[1], unit.key[3], unit.key[4]
+    return unit.key[1], unit.key[3], unit.key[4]  # the chainage, or the file without one
 
 
 def _superseded(store, job, units):
@@ -164,7 +164,7 @@ def _superseded(store, job, units):
         ``{checksum: (partition, measurement)}`` of the earlier units.
     """
     columns = (["unit_checksum", "vehicle", "axle", "measured_at"] if job == "fleet"
-               else ["unit_checksum", "track", "chainage_m", "measured_at"])
+               else ["unit_checksum", "track", "chainage_m", "measured_at", "source_files"])
     by_partition = {}
     for unit in units:
         key = _unit_measurement(job, unit)
@@ -198,16 +198,8 @@ def run_job(config, out_dir, scheduler=None, progress=False):
         return _run(config, out_dir, scheduler, workers, progress)
 
 
-def _run(config, out_dir, scheduler, workers, progress):
-    start = time.perf_counter()
-    started_at = datetime.now(timezone.utc).replace(tzinfo=None)
-    run_id = new_run_id()
-    store = OutputStore(out_dir)
-    recovered = store.recover()
-    runs = store.runs()
-    store.check_config(config.checksum, config.path, runs)
-    done = store.processed(runs)
-
+def _stage(config, store, run_id, done, workers, progress):
+    """Index, group, compute and stage everything of a run, short of its commit."""
     files = discover(config.inputs)
     scratch = store.scratch(run_id)
     per_task = int(np.clip(len(files) // (4 * workers.count), FILES_PER_TASK,
@@ -251,7 +243,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     save_task_records(records, chunks, records_file)
     del records
     results = workers.compute([dask.delayed(task)(run_id, i, c, str(records_file), config,
-                                                  str(out_dir))
+                                                  str(store.root))
                                for i, c in enumerate(chunks)], progress)
     del by_partition, chunks
     shutil.rmtree(scratch, ignore_errors=True)  # the points files have served
@@ -268,6 +260,24 @@ def _run(config, out_dir, scheduler, workers, progress):
     delete = store.stage_without(run_id, _TABLES[config.job],
                                  sorted({p for p, _ in superseded.values()}),
                                  set(superseded)) if superseded else []
+    return inputs, file_index, new, processed, rejects, pairs, superseded, delete
+
+
+def _run(config, out_dir, scheduler, workers, progress):
+    start = time.perf_counter()
+    started_at = datetime.now(timezone.utc).replace(tzinfo=None)
+    run_id = new_run_id()
+    store = OutputStore(out_dir)
+    recovered = store.recover()
+    runs = store.runs()
+    store.check_config(config.checksum, config.path, runs)
+    done = store.processed(runs)
+    try:
+        staged = _stage(config, store, run_id, done, workers, progress)
+    except BaseException:
+        store.discard(run_id)  # nothing is committed yet: leave no scratch or staged files
+        raise
+    inputs, file_index, new, processed, rejects, pairs, superseded, delete = staged
     summary = RunSummary(run_id, inputs, len(new), pairs, rejects,
                          time.perf_counter() - start, recovered)
     if not new and not rejects:

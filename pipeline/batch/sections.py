@@ -45,7 +45,8 @@ def write_sections(store, config):
             out[f"tan_gamma_e_{k}mm_mean"], out[f"tan_gamma_e_{k}mm_std"] = [], []
         for (track, campaign), rows in partition.groupby(["track", "campaign"], sort=True):
             profiles = rows.drop_duplicates("unit_checksum")
-            meta = [{"line": line, "track": track, "chainage_m": c, "section": section}
+            meta = [{"line": line, "track": track, "section": section,
+                     "chainage_m": None if pd.isna(c) else float(c)}  # placed by its file
                     for c in profiles["chainage_m"]]
             sec, = group_sections(meta, config.section_length_m,
                                   config.min_profiles_per_section)

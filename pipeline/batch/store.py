@@ -17,6 +17,9 @@ A run that computes a wheelset measurement or rail cross-section again from a ch
 files (a late section file) stages the published files holding the earlier unit's rows
 rewritten without them, and lists the files left empty in ``COMMIT`` for deletion
 (:meth:`OutputStore.stage_without`): the latest unit of a measurement wins, at its commit.
+A run killed between those moves and deletions shows both units until the next run rolls
+the commit forward; readers that must never see that filter on the ``run_id`` values of
+``runs``.
 
 A run killed before ``COMMIT`` leaves only its staging folder, which the next run deletes
 and whose work it redoes; a run killed after ``COMMIT`` is rolled forward by the next run
@@ -45,6 +48,7 @@ from ..storage import atomic_path, to_arrow, write_parquet
 STAGING = "_staging"
 COMMIT = "COMMIT"
 LOCK = "_lock"
+SCRATCH = "_scratch"
 
 
 def _alive(lock):
@@ -166,7 +170,7 @@ class OutputStore:
 
     def scratch(self, run_id):
         """Folder for a run's temporary files (not published; removed with the staging)."""
-        return self.staging_root / run_id / "_scratch"
+        return self.staging_root / run_id / SCRATCH
 
     def discard(self, run_id):
         """Remove what ``run_id`` staged (a run that has nothing to commit)."""
@@ -225,7 +229,8 @@ class OutputStore:
         row = {k: v if isinstance(v, pa.Array) else [v] for k, v in run_row.items()}
         write_parquet(run_dir / runs_file, to_arrow("runs", row), use_dictionary=False)
         files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet")
-                       if str(p.relative_to(run_dir)) != runs_file)
+                       if str(p.relative_to(run_dir)) != runs_file
+                       and p.relative_to(run_dir).parts[0] != SCRATCH)
         record = {"files": files + [runs_file], "delete": sorted(delete)}
         with atomic_path(run_dir / COMMIT) as tmp:
             tmp.write_text(json.dumps(record))
@@ -240,12 +245,18 @@ class OutputStore:
     def _publish(self, run_dir, record):
         """Move the staged files in place (the ``runs`` row, listed last, goes last), delete
         the superseded ones, remove the staging folder."""
-        *data, runs_file = record["files"]
-        for rel in data:
-            self._move(run_dir, rel)
-        for rel in record["delete"]:
-            (self.root / rel).unlink(missing_ok=True)
-        self._move(run_dir, runs_file)
+        if "run" in record:  # written by an earlier version: the row is in the record itself
+            for rel in record["files"]:
+                self._move(run_dir, rel)
+            write_parquet(self.root / "runs" / f"part-{run_dir.name}.parquet",
+                          to_arrow("runs", {k: [v] for k, v in record["run"].items()}))
+        else:
+            *data, runs_file = record["files"]
+            for rel in data:
+                self._move(run_dir, rel)
+            for rel in record["delete"]:
+                (self.root / rel).unlink(missing_ok=True)
+            self._move(run_dir, runs_file)
         shutil.rmtree(run_dir)
         if not any(self.staging_root.iterdir()):
             self.staging_root.rmdir()

@@ -68,6 +68,8 @@ def with_records(units, records_file, batch):
     with pa.OSFile(str(records_file), "rb") as source:
         records = records_of(pa.Table.from_batches(
             [pa.ipc.open_file(source).get_batch(batch)]))
+    if len(records) != sum(len(unit.rows) for unit in units):
+        raise RuntimeError(f"record batch {batch} of {records_file} does not hold its units")
     out, start = [], 0
     for unit in units:
         n = len(unit.rows)
