@@ -397,3 +397,25 @@ def test_rail_profiles_placed_by_file_are_replaced_by_their_re_export(tmp_path):
     summary = pd.read_parquet(out / "summary")
     assert summary["unit_checksum"].nunique() == first.new_units == 6
     assert len(pd.read_parquet(out / "sections")) == 2  # one section, two load cases
+
+
+def test_a_section_file_taken_out_again_brings_the_earlier_unit_back(tmp_path):
+    archive = fleet_archive(tmp_path / "archive", vehicles=1, axles=1)
+    (archive / "broken.csv").unlink()
+    late = [archive / "F_0_0_right_3.csv", archive / "F_0_0_right_3.json"]
+    parked = tmp_path / "parked"
+    parked.mkdir()
+    cfg = config(tmp_path / "fleet.toml", "fleet", [archive])
+    out = tmp_path / "out"
+    for f in late:
+        f.rename(parked / f.name)
+    run_job(load_config(cfg), out)                      # 3 sections
+    for f in late:
+        (parked / f.name).rename(f)
+    run_job(load_config(cfg), out)                      # 4 sections supersede them
+    for f in late:
+        f.rename(parked / f.name)                       # the fourth was misfiled
+    third = run_job(load_config(cfg), out)
+    assert third.new_units == 1
+    summary = pd.read_parquet(out / "summary")
+    assert len(summary) == 2 and (summary["sections_right"] == 3).all()

@@ -39,6 +39,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from urllib.parse import quote
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -140,16 +141,21 @@ class OutputStore:
         return pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
 
     def processed(self, runs=None):
-        """Checksums of every unit and input that a committed run processed or rejected.
+        """Checksums of every unit and input that a committed run processed or rejected and
+        no later run superseded (a unit whose set of files comes back is computed again).
 
         ``runs`` is :meth:`runs` when the caller has read it already.
         """
         done = set()
         runs = self.runs() if runs is None else runs
-        for column in ("processed_checksums", "rejected_checksums"):
-            if column in runs:
-                for values in runs[column]:
-                    done.update(values)
+        if not len(runs):
+            return done
+        for _, run in runs.sort_values("run_id").iterrows():  # run ids sort by start time
+            for column in ("processed_checksums", "rejected_checksums"):
+                done.update(run[column])
+            superseded = run.get("superseded_checksums")
+            if isinstance(superseded, (list, np.ndarray)):  # runs of earlier versions have none
+                done.difference_update(superseded)
         return done
 
     def check_config(self, checksum, path, runs=None):
