@@ -38,7 +38,6 @@ and of the gauge's random error.
 from __future__ import annotations
 
 import numpy as np
-
 from scipy.ndimage import uniform_filter1d
 
 from ..errors import InputError
