@@ -419,3 +419,24 @@ def test_a_section_file_taken_out_again_brings_the_earlier_unit_back(tmp_path):
     assert third.new_units == 1
     summary = pd.read_parquet(out / "summary")
     assert len(summary) == 2 and (summary["sections_right"] == 3).all()
+
+
+def test_a_late_section_with_a_utc_offset_still_supersedes(tmp_path):
+    archive = fleet_archive(tmp_path / "archive", vehicles=1, axles=1)
+    (archive / "broken.csv").unlink()
+    for meta in archive.glob("*.json"):  # measured half an hour after local midnight, UTC+2
+        text = json.loads(meta.read_text())
+        meta.write_text(json.dumps({**text, "measured_at": "2026-04-01T00:30:00+02:00"}))
+    parked = tmp_path / "late"
+    parked.mkdir()
+    for name in ("F_0_0_right_3.csv", "F_0_0_right_3.json"):
+        (archive / name).rename(parked / name)
+    cfg = config(tmp_path / "fleet.toml", "fleet", [archive])
+    out = tmp_path / "out"
+    run_job(load_config(cfg), out)
+    for f in parked.iterdir():
+        f.rename(archive / f.name)
+    run_job(load_config(cfg), out)
+    summary = pd.read_parquet(out / "summary")
+    assert len(summary) == 2 and (summary["sections_right"] == 4).all()
+    assert (summary["measured_at"] == pd.Timestamp("2026-04-01T00:30:00")).all()  # local time

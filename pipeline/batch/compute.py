@@ -11,6 +11,7 @@ from collections import defaultdict
 from functools import lru_cache
 
 import numpy as np
+import pandas as pd
 
 from ..conicity import equivalent_conicity
 from ..contact import Setup, contact_table
@@ -32,6 +33,15 @@ PROFILE_STORE_STEP_MM = 0.2
 def _profile(spec, kind, smoothing, error_mm):
     """Configured profiles (rails of a fleet run, reference wheels of a survey), once per process."""
     return load_profile(spec, kind, smoothing, error_mm)
+
+
+def _wall_clock(measured):
+    """The measurement time as stored: the local time it was taken at (an ISO 8601 offset is
+    dropped, not applied), so that its day is the day the unit was grouped by."""
+    if not measured:
+        return None
+    stamp = pd.Timestamp(measured)
+    return np.datetime64(stamp.tz_localize(None) if stamp.tzinfo else stamp, "us")
 
 
 def _setup(config, load_case, wheel_right, wheel_left, rail_right, rail_left, d_right, d_left):
@@ -159,7 +169,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                        diameters["right"], diameters["left"])
         table, curve, values, flags = _pair(setup, config)
         row = {**keys, "vehicle": unit.key[1], "axle": unit.key[2],
-               "measured_at": np.datetime64(measured) if measured else None,
+               "measured_at": _wall_clock(measured),
                "mileage_km": mileage, "rail_right": config.rail_right,
                "rail_left": config.rail_left, **_setup_columns(setup, config, load_case),
                "diameter_right_mm": diameters["right"], "diameter_left_mm": diameters["left"],
@@ -184,7 +194,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
         inside = np.isfinite(z)
         tables.add(("profiles", "wheel_profiles"), partition,
                    {**keys, "vehicle": unit.key[1], "axle": unit.key[2], "side": side,
-                    "measured_at": np.datetime64(measured) if measured else None,
+                    "measured_at": _wall_clock(measured),
                     "y_mm": grid[inside], "z_mm": z[inside]})
     return pairs
 
@@ -229,7 +239,7 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
                 flags = [f"only the {which} rail measured: used on both sides"] + flags
             row = {**keys, "track": unit.key[1] or None,
                    "chainage_m": metas[0].get("chainage_m"),
-                   "measured_at": np.datetime64(measured) if measured else None,
+                   "measured_at": _wall_clock(measured),
                    "reference_wheelset": spec.name, "rails": which,
                    **_setup_columns(setup, config, load_case), **values,
                    "gauge_point_y_right_mm": geometry["gauge_point_y_mm"],
