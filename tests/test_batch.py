@@ -124,28 +124,35 @@ def test_killed_run_resumes_to_the_same_tables(fleet, tmp_path):
     assert not (victim / "_staging").exists()
 
 
-def test_commit_interrupted_after_commit_marker_is_rolled_forward(fleet, tmp_path):
-    root, cfg, out, _ = fleet
+def _unpublish(out, victim, keep_published=lambda i: False):
+    """A copy of ``out`` with its run's data files moved back into staging (but those
+    ``keep_published(i)`` says stay), as if the run were killed while publishing:
+    ``(run row file, run id, staging folder, relative paths of all its data files)``."""
     import shutil
-    victim = tmp_path / "half"
     shutil.copytree(out, victim)
     run = sorted((victim / "runs").glob("part-*.parquet"))[0]
     run_id = run.stem.removeprefix("part-")
-    store = OutputStore(victim)
-    # Put the run back into staging with its COMMIT record, as if killed while publishing.
-    record_files = [p for p in victim.rglob(f"part-{run_id}*.parquet") if "runs" not in p.parts]
     staging = victim / "_staging" / run_id
-    moved = []
-    for i, p in enumerate(record_files):
+    files = []
+    data = [p for p in victim.rglob(f"part-{run_id}*.parquet") if "runs" not in p.parts]
+    for i, p in enumerate(data):
         rel = p.relative_to(victim)
-        if i % 2 == 0:  # half already published, half still staged
+        if not keep_published(i):
             (staging / rel).parent.mkdir(parents=True, exist_ok=True)
             p.rename(staging / rel)
-        moved.append(str(rel))
+        files.append(str(rel))
+    return run, run_id, staging, files
+
+
+def test_commit_interrupted_after_commit_marker_is_rolled_forward(fleet, tmp_path):
+    _, _, out, _ = fleet
+    victim = tmp_path / "half"
+    # Half already published, half still staged.
+    run, run_id, staging, moved = _unpublish(out, victim, lambda i: i % 2 == 1)
+    store = OutputStore(victim)
     runs_rel = run.relative_to(victim)  # the commit log's row, staged and not yet moved
     (staging / runs_rel).parent.mkdir(parents=True, exist_ok=True)
     run.rename(staging / runs_rel)
-    import json
     (staging / "COMMIT").write_text(json.dumps({"files": moved + [str(runs_rel)],
                                                 "delete": []}))
     assert len(store.runs()) == 0  # not committed until its row is in place
@@ -357,20 +364,9 @@ def test_an_unreadable_input_is_a_reject_not_a_stop(tmp_path):
 
 
 def test_a_commit_record_of_the_earlier_layout_is_rolled_forward(fleet, tmp_path):
-    import json
-    import shutil
     _, _, out, _ = fleet
     victim = tmp_path / "old"
-    shutil.copytree(out, victim)
-    run = sorted((victim / "runs").glob("part-*.parquet"))[0]
-    run_id = run.stem.removeprefix("part-")
-    staging = victim / "_staging" / run_id
-    moved = []
-    for p in [p for p in victim.rglob(f"part-{run_id}*.parquet") if "runs" not in p.parts]:
-        rel = p.relative_to(victim)
-        (staging / rel).parent.mkdir(parents=True, exist_ok=True)
-        p.rename(staging / rel)
-        moved.append(str(rel))
+    run, run_id, staging, moved = _unpublish(out, victim)
     row = pd.read_parquet(run).iloc[0].to_dict()
     run.unlink()
     (staging / "COMMIT").write_text(json.dumps({"files": moved, "run": {

@@ -30,7 +30,7 @@ class Unit:
     key: tuple
     partition: tuple
     checksum: str
-    rows: tuple = ()
+    rows: np.ndarray | tuple = ()
     records: tuple = ()
 
     @property
