@@ -436,3 +436,67 @@ def test_a_late_section_with_a_utc_offset_still_supersedes(tmp_path):
     summary = pd.read_parquet(out / "summary")
     assert len(summary) == 2 and (summary["sections_right"] == 4).all()
     assert (summary["measured_at"] == pd.Timestamp("2026-04-01T00:30:00")).all()  # local time
+
+
+def test_groups_of_shards_give_the_same_tables(fleet, tmp_path, monkeypatch):
+    """A driver that groups a few shards at a time (a large archive) computes what one
+    group does, each group while the next is grouped."""
+    import pipeline.batch.run as run
+
+    _, cfg, out, _ = fleet
+    groups = []
+    read = run.read_shards
+    monkeypatch.setattr(run, "RECORDS_PER_GROUP", 10)
+    monkeypatch.setattr(run, "read_shards", lambda *a: groups.append(a[1:]) or read(*a))
+    summary = run_job(load_config(cfg), tmp_path / "grouped")
+    assert len(groups) == 3  # one shard per vehicle: 16 profiles each, over the limit
+    assert summary.new_units == 6 and len(summary.rejects) == 1
+    expected, got = tables(out), tables(tmp_path / "grouped")
+    for name in TABLES:
+        pd.testing.assert_frame_equal(got[name], expected[name])
+    manifest = OutputStore(tmp_path / "grouped").runs().iloc[0]
+    assert len(manifest["processed_checksums"]) == 6
+    assert len(manifest["input_paths"]) == summary.inputs
+
+
+def test_shard_groups_hold_at_most_the_limit_unless_one_shard_is_larger():
+    from pipeline.batch.run import _shard_groups
+
+    assert _shard_groups([5, 0, 3, 9, 2, 0], 8) == [(0, 3), (3, 4), (4, 6)]
+    assert _shard_groups([0, 0], 8) == []
+
+
+def test_inputs_are_listed_once_in_a_stable_order(tmp_path):
+    from pipeline.batch.inputs import list_inputs, listed_paths, walk_inputs
+
+    for rel in ("a/x.csv", "a/b/y.csv", "a/_old/z.csv", "a/.hidden.csv", "a/notes.txt",
+                "c.csv"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("")
+    a = tmp_path / "a"
+    inputs = [a, a / "b", a / "_old", a / "x.csv", a, tmp_path / "c.csv"]
+    got = list(walk_inputs(inputs))
+    assert got == [str(a / "x.csv"), str(tmp_path / "c.csv"), str(a / "b" / "y.csv"),
+                   str(a / "_old" / "z.csv")]
+    listed = list_inputs(inputs, tmp_path / "scratch" / "inputs.list")
+    assert listed.count == 4
+    assert [p for start, stop in listed.ranges(64)
+            for p in listed_paths(listed.path, start, stop)] == got
+    with pytest.raises(InputError, match="does not exist"):
+        list(walk_inputs([tmp_path / "missing"]))
+
+
+def test_progress_line_counts_every_group_to_the_end():
+    import io
+
+    from pipeline.batch.run import _Progress
+
+    stream = io.StringIO()
+    progress = _Progress(True, stream)
+    progress.start("computing", 10)
+    for n in (3, 3, 4):  # tasks of two groups finishing in any order
+        progress.advance(n)
+    assert stream.getvalue().endswith("100.0% 10/10\n")
+    silent = io.StringIO()
+    _Progress(False, silent).advance(5)
+    assert silent.getvalue() == ""

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from collections import defaultdict
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from ..conicity import equivalent_conicity
 from ..contact import Setup, contact_table
@@ -73,6 +75,13 @@ def _setup_columns(setup, config, load_case):
             "load_case": load_case.name}
 
 
+class _Repeat(NamedTuple):
+    """A scalar column value repeated over ``count`` rows (the keys of a curve's rows)."""
+
+    value: object
+    count: int
+
+
 class _Tables:
     """Rows collected per table and partition within one task."""
 
@@ -84,7 +93,7 @@ class _Tables:
         bucket = self.rows[(table, partition)]
         n = next((len(v) for v in columns.values() if np.ndim(v)), 1)
         for k, v in columns.items():
-            bucket[k].append(v if np.ndim(v) else [v] * n)
+            bucket[k].append(v if np.ndim(v) else _Repeat(v, n))
 
     def stage(self, store, run_id, task_id):
         for (table, partition), columns in self.rows.items():
@@ -94,10 +103,25 @@ class _Tables:
 
 
 def _joined(chunks):
-    """One column from the chunks :meth:`_Tables.add` collected."""
+    """One column from the chunks :meth:`_Tables.add` collected.
+
+    Repeated text (a unit's checksum over its curves' rows) becomes an Arrow array through
+    a dictionary, without a Python string per row.
+    """
     if all(isinstance(c, np.ndarray) for c in chunks):
         return np.concatenate(chunks)
-    return [value for chunk in chunks for value in chunk]
+    if all(isinstance(c, _Repeat) for c in chunks):
+        values = [c.value for c in chunks]
+        counts = [c.count for c in chunks]
+        if all(isinstance(v, str) for v in values):
+            words, codes = np.unique(values, return_inverse=True)
+            return pa.DictionaryArray.from_arrays(
+                np.repeat(codes.astype(np.int32), counts),
+                pa.array(words.tolist(), pa.string())).dictionary_decode()
+        if all(isinstance(v, np.datetime64) for v in values):
+            return np.repeat(np.array(values, dtype="datetime64[us]"), counts)
+    return [value for chunk in chunks
+            for value in ([chunk.value] * chunk.count if isinstance(chunk, _Repeat) else chunk)]
 
 
 def _curve_rows(tables, partition, keys, table, curve):
@@ -129,13 +153,14 @@ def _task(run_id, task_id, units, out_dir, compute_unit):
                             "reason": f"unexpected {type(err).__name__}: {err}",
                             "stage": "compute"})
     tables.stage(OutputStore(out_dir), run_id, task_id)
-    return {"processed": done, "rejects": rejects, "pairs": pairs}
+    return {"processed": done, "rejects": rejects, "pairs": pairs,
+            "profiles": sum(len(unit.records) for unit in units)}
 
 
-def fleet_task(run_id, task_id, units, records_file, config, out_dir):
-    """Compute the wheelsets of ``units`` (their profiles are record batch ``task_id`` of
-    ``records_file``) on the configured rail for every load case."""
-    units = with_records(units, records_file, task_id)
+def fleet_task(run_id, task_id, units, records, config, out_dir):
+    """Compute the wheelsets of ``units`` (their profiles are record batch ``records[1]`` of
+    the file ``records[0]``) on the configured rail for every load case."""
+    units = with_records(units, *records)
     rail_right = _profile(config.rail_right, "rail", config.smoothing, config.error_mm)
     rail_left = _profile(config.rail_left, "rail", config.smoothing, config.error_mm)
     return _task(run_id, task_id, units, out_dir, lambda unit, tables, cache: _fleet_unit(
@@ -199,10 +224,10 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     return pairs
 
 
-def survey_task(run_id, task_id, units, records_file, config, out_dir):
+def survey_task(run_id, task_id, units, records, config, out_dir):
     """Compute the rail cross-sections of ``units`` (their profiles are record batch
-    ``task_id`` of ``records_file``) with every reference wheelset."""
-    units = with_records(units, records_file, task_id)
+    ``records[1]`` of the file ``records[0]``) with every reference wheelset."""
+    units = with_records(units, *records)
     references = [(spec, _profile(spec.right, "wheel", config.smoothing, config.error_mm),
                    _profile(spec.left, "wheel", config.smoothing, config.error_mm))
                   for spec in config.reference_wheelsets]

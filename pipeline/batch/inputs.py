@@ -1,20 +1,23 @@
 """Input discovery: the profile files under a run's inputs, their checksums and keys.
 
-The driver holds the index of the archive as two Arrow tables (:func:`index_files`): the
-files (path, checksum, why unreadable) and the profiles' records (path, checksum, position,
-the metadata keys of :data:`KEYS`), a few hundred bytes a profile in columnar buffers
-rather than Python objects; tasks turn their own slice back into :class:`InputRecord`
-objects (:func:`records_of`). The points stay with the workers: each indexing task, which has read and checked
-its files anyway, leaves their points in one ``.npz`` file in the run's staging folder
-(:func:`index_files`), and the task that computes a unit takes its profiles' points from
-there instead of parsing the files a second time. The driver's memory does not grow with
-the points of the archive, and a killed run's scratch files go with its staging folder.
+The files are listed into a file (:func:`list_inputs`), not a Python list: an archive can
+hold millions. Indexing tasks each take a stretch of that list and write two Arrow tables
+(:func:`index_files`): the files (path, checksum, why unreadable) and the profiles' records
+(path, checksum, position, the metadata keys of :data:`KEYS`), sorted into shards by fleet
+and vehicle or line and track (:func:`shard_of`), so that the driver can read a few shards
+of every task's records at a time (:func:`read_shards`) and group them into units; tasks
+turn their own slice back into :class:`InputRecord` objects (:func:`records_of`). The points
+stay with the workers: each indexing task, which has read and checked its files anyway,
+leaves their points in one ``.npz`` file in the run's scratch folder, and the task that
+computes a unit takes its profiles' points from there instead of parsing the files a second
+time. A killed run's scratch files go with its staging folder.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,32 +62,101 @@ class InputRecord:
 
 
 
-def discover(inputs):
+def walk_inputs(inputs):
     """Every profile file under ``inputs`` (files or folders, searched recursively), as
-    sorted path strings (plain strings: an archive can hold millions of files).
+    path strings, one at a time (an archive can hold millions of files).
 
-    Names starting with ``.`` or ``_`` are skipped, files and folders alike.
+    The order is stable: the files named as inputs first, then each folder in the order
+    given, walked with its entries sorted. Names starting with ``.`` or ``_`` are skipped,
+    files and folders alike; a folder inside another input folder, or a file named as an
+    input, is not walked twice.
 
     Raises
     ------
     InputError
         An input that does not exist.
     """
-    files = set()
+    named, folders = [], []
     for item in inputs:
         path = os.fspath(item)
         if os.path.isfile(path):
-            files.add(path)
+            named.append(path)
         elif os.path.isdir(path):
-            for folder, subfolders, names in os.walk(path):
-                # Hidden and underscore folders hold temporary files and staging areas.
-                subfolders[:] = [d for d in subfolders if not d.startswith((".", "_"))]
-                files.update(os.path.join(folder, name) for name in names
-                             if not name.startswith((".", "_"))
-                             and os.path.splitext(name)[1].lower() in READERS)
+            folders.append(path)
         else:
             raise InputError(path, "input does not exist")
-    return sorted(files)
+    seen = set()
+    for path in named:
+        if os.path.abspath(path) not in seen:
+            seen.add(os.path.abspath(path))
+            yield path
+    roots = [os.path.abspath(f) for f in folders]
+    for i, folder in enumerate(folders):
+        if any(_walked_from(roots[i], r) for j, r in enumerate(roots) if j < i or r != roots[i]):
+            continue
+        for parent, subfolders, names in os.walk(folder):
+            # Hidden and underscore folders hold temporary files and staging areas.
+            subfolders[:] = sorted(d for d in subfolders if not d.startswith((".", "_")))
+            for name in sorted(names):
+                if name.startswith((".", "_")) or os.path.splitext(name)[1].lower() not in READERS:
+                    continue
+                path = os.path.join(parent, name)
+                if not seen or os.path.abspath(path) not in seen:
+                    yield path
+
+
+def _walked_from(folder, root):
+    """True if walking ``root`` reaches ``folder`` (no hidden or underscore step between)."""
+    if folder == root:
+        return True
+    if not folder.startswith(root.rstrip(os.sep) + os.sep):
+        return False
+    return not any(part.startswith((".", "_"))
+                   for part in os.path.relpath(folder, root).split(os.sep))
+
+
+@dataclass(frozen=True)
+class InputList:
+    """The input files of a run, listed in a file (NUL-separated paths) rather than held:
+    ``marks`` are the byte offsets of every :data:`LIST_MARK_EVERY`-th path and of the end."""
+
+    path: str
+    count: int
+    marks: tuple
+
+    def ranges(self, per_task):
+        """``(start, stop)`` byte ranges of ``per_task`` paths each (a multiple of
+        :data:`LIST_MARK_EVERY`)."""
+        step = max(1, per_task // LIST_MARK_EVERY)
+        bounds = list(self.marks[:-1:step]) + [self.marks[-1]]
+        return list(zip(bounds[:-1], bounds[1:]))
+
+
+#: Paths between two marks of an :class:`InputList`.
+LIST_MARK_EVERY = 64
+
+
+def list_inputs(inputs, list_file):
+    """Write the files of :func:`walk_inputs` to ``list_file``; the :class:`InputList`."""
+    marks, count, offset = [], 0, 0
+    Path(list_file).parent.mkdir(parents=True, exist_ok=True)
+    with open(list_file, "wb") as stream:
+        for path in walk_inputs(inputs):
+            if count % LIST_MARK_EVERY == 0:
+                marks.append(offset)
+            entry = os.fsencode(path) + b"\0"
+            stream.write(entry)
+            offset += len(entry)
+            count += 1
+    return InputList(str(list_file), count, tuple(marks) + (offset,))
+
+
+def listed_paths(list_file, start, stop):
+    """The paths of an :class:`InputList` file between byte offsets ``start`` and ``stop``."""
+    with open(list_file, "rb") as stream:
+        stream.seek(start)
+        block = stream.read(stop - start)
+    return [os.fsdecode(p) for p in block.split(b"\0")[:-1]]
 
 
 def file_checksum(path):
@@ -116,13 +188,29 @@ def index_file(path):
         return checksum, [], err.problem
 
 
+#: Shards of the records: a profile's shard follows from its fleet and vehicle (wheels) or
+#: line and track (rails), so every unit lies in one shard and the driver groups a few
+#: shards at a time (:func:`read_shards`), never the whole archive.
+SHARDS = 256
+
+
+def shard_of(metadata):
+    """The shard of a profile's records, from its metadata (stable across processes)."""
+    if metadata.get("kind") == "wheel":
+        parts = ("wheel", metadata.get("fleet"), metadata.get("vehicle"))
+    else:
+        parts = (metadata.get("kind"), metadata.get("line"), metadata.get("track"))
+    return zlib.crc32("\0".join(str(p or "") for p in parts).encode()) % SHARDS
+
+
 def index_files(paths, points_file):
     """Index ``paths``: ``(files, records)`` as Arrow tables (:data:`FILES_SCHEMA`,
-    :data:`RECORDS_SCHEMA`). The points of the profiles are written to ``points_file``
-    (``.npz``), which the records name with their slot in it."""
+    :data:`RECORDS_SCHEMA`, the records in shard order) and the number of records of each
+    shard. The points of the profiles are written to ``points_file`` (``.npz``), which the
+    records name with their slot in it."""
     files = {name: [] for name in FILES_SCHEMA.names}
     records = {name: [] for name in RECORDS_SCHEMA.names}
-    arrays = []
+    arrays, shards = [], []
     for path in paths:
         checksum, profiles, reject = index_file(path)
         for name, value in zip(FILES_SCHEMA.names, (str(path), checksum, reject)):
@@ -134,35 +222,61 @@ def index_files(paths, points_file):
             for k in KEYS:
                 records[k].append(_typed_key(k, metadata.get(k)))
             arrays.append(points)
+            shards.append(shard_of(metadata))
     if arrays:
         Path(points_file).parent.mkdir(parents=True, exist_ok=True)
         offsets = np.cumsum([0] + [a.shape[0] for a in arrays])
         np.savez(points_file, points=np.concatenate(arrays), offsets=offsets)
+    order = np.argsort(np.array(shards, dtype=np.int64), kind="stable")
     return (pa.Table.from_pydict(files, schema=FILES_SCHEMA),
-            pa.Table.from_pydict(records, schema=RECORDS_SCHEMA))
+            pa.Table.from_pydict(records, schema=RECORDS_SCHEMA).take(order),
+            np.bincount(np.array(shards, dtype=np.int64), minlength=SHARDS))
 
 
-def index_into(paths, folder, number):
-    """:func:`index_files` for an indexing task: the points and both index tables go to
-    ``folder`` (``points-``, ``files-`` and ``records-<number>``); returns the tables' paths.
+def index_into(list_file, start, stop, folder, number):
+    """:func:`index_files` for an indexing task, on the paths of an :class:`InputList` file
+    between byte offsets ``start`` and ``stop``: the points and both index tables go to
+    ``folder`` (``points-``, ``files-`` and ``records-<number>``).
 
-    The driver reads the tables from there into Arrow memory, rather than from the task's
-    pickled result, whose buffers would each keep their share of the message alive."""
-    files, records = index_files(paths, Path(folder) / f"points-{number:05d}.npz")
+    Returns
+    -------
+    (files_table, records_table, shard_counts)
+        The tables' paths, and the number of records of each shard.
+    """
+    files, records, counts = index_files(listed_paths(list_file, start, stop),
+                                         Path(folder) / f"points-{number:05d}.npz")
     out = []
     for name, table in (("files", files), ("records", records)):
         path = Path(folder) / f"{name}-{number:05d}.arrow"
         path.parent.mkdir(parents=True, exist_ok=True)
         with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
-            writer.write_table(table)
+            writer.write_table(table.combine_chunks())
         out.append(str(path))
-    return tuple(out)
+    return out[0], out[1], counts
 
 
 def read_table(path):
     """An Arrow IPC file written by :func:`index_into`, read into memory."""
     with pa.OSFile(str(path), "rb") as source:
         return pa.ipc.open_file(source).read_all()
+
+
+def read_shards(indexed, first, stop):
+    """The records of shards ``first .. stop - 1`` of every indexing task, as one table.
+
+    ``indexed`` are the tasks' ``(files_table, records_table, shard_counts)``. Only the
+    rows of those shards are kept from each file (a copy: the rest is let go at once; a
+    memory map would count the files' pages to the driver), so the driver holds one group
+    of shards at a time.
+    """
+    parts = []
+    for _, records_file, counts in indexed:
+        begin, end = int(np.sum(counts[:first])), int(np.sum(counts[:stop]))
+        if end > begin:
+            parts.append(read_table(records_file).take(np.arange(begin, end)))
+    if not parts:
+        return RECORDS_SCHEMA.empty_table()
+    return pa.concat_tables(parts).combine_chunks()
 
 
 def _typed_key(key, value):

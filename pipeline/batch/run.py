@@ -1,29 +1,35 @@
 """Orchestration of a batch run on dask: index, group, skip what is done, compute, commit.
 
 1. Recover the output folder (finish or drop runs that were killed, see :mod:`.store`).
-2. Index every input file in parallel: content checksum and the keys of its profiles;
-   unreadable files become rejects.
-3. Group the profiles into units (wheelsets or rail cross-sections) and drop the units and
-   rejects a committed run already handled (by content checksum): a rerun does nothing.
-4. Compute the new units in parallel, partitioned per fleet (fleet runs) or per line section
-   (surveys), each task staging its own Parquet files.
+2. List the input files into the scratch folder and index them in parallel: content
+   checksum and the keys of their profiles, sorted into shards by fleet and vehicle (or
+   line and track); unreadable files become rejects.
+3. Group the profiles into units (wheelsets or rail cross-sections), a few shards at a time,
+   and drop the units and rejects a committed run already handled (by content checksum): a
+   rerun does nothing.
+4. Compute the new units of each group in parallel, partitioned per fleet (fleet runs) or
+   per line section (surveys), each task staging its own Parquet files; the driver groups
+   the next shards meanwhile.
 5. Commit: rejects table, the files of earlier units that new ones measure again rewritten
    without them (a late section file), the run's row in ``runs``, then (surveys) the
    section statistics.
 
-The default scheduler is dask's local process pool (nothing to start). With ``scheduler`` set
-to the address of a running ``dask.distributed`` scheduler the same run goes to that cluster
-(the output folder must then be on a file system the workers share).
+The driver never holds the whole index: the list of inputs, the index tables and the lists
+of the run's manifest stay in the scratch folder, so its memory does not grow with the
+archive (only the checksums of committed work, for skipping it, grow with the folder's
+history). The default scheduler is dask's local process pool (nothing to start). With
+``scheduler`` set to the address of a running ``dask.distributed`` scheduler the same run
+goes to that cluster (the output folder must then be on a file system the workers share).
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import shutil
 import sys
+import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
@@ -35,8 +41,8 @@ import pyarrow.parquet as pq
 
 from .. import __version__
 from .compute import fleet_task, survey_task
-from .inputs import (FILES_SCHEMA, RECORDS_SCHEMA, discover, index_into, read_reject_key,
-                     read_table)
+from .inputs import (FILES_SCHEMA, SHARDS, index_into, list_inputs, read_reject_key,
+                     read_shards, read_table)
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_task_records, unit_files, wheelset_units
@@ -47,6 +53,8 @@ from .units import rail_units, save_task_records, unit_files, wheelset_units
 #: over small tasks.
 FILES_PER_TASK = 64
 FILES_PER_TASK_MAX = 512
+#: Records (profiles) the driver groups into units at a time, a group of index shards.
+RECORDS_PER_GROUP = 8_000
 
 
 @dataclass
@@ -107,23 +115,61 @@ class _Workers:
             return max(1, len(self._client.scheduler_info()["workers"]))
         return os.cpu_count() or 1
 
-    def compute(self, tasks, progress=False):
-        """Results of the dask ``tasks``, in order; a progress bar if ``progress``."""
+    def compute(self, tasks, each=None):
+        """Results of the dask ``tasks``, in order; ``each(result)`` as each one finishes."""
         if not tasks:
             return []
         if self._client is not None:
-            from distributed import progress as show
+            from distributed import as_completed
 
             futures = self._client.compute(tasks)
-            if progress:
-                show(futures)
+            if each is not None:
+                for future in as_completed(futures):
+                    each(future.result())
             return self._client.gather(futures)
-        if progress:
-            from dask.diagnostics import ProgressBar
+        if each is None:
+            return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+        from dask.callbacks import Callback
 
-            with ProgressBar(out=sys.stderr):
-                return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
-        return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+        # Callbacks are global: one sees the tasks of concurrent computes too, hence the keys.
+        wanted = {t.key for t in tasks}
+        with Callback(posttask=lambda key, result, *_: key in wanted and each(result)):
+            return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+
+
+class _Progress:
+    """One progress line on stderr for a run: files indexed, then profiles computed.
+
+    Groups of units are computed concurrently, so this counts for all of them (a dask
+    progress bar per compute would draw over each other). Silent when not ``enabled``.
+    """
+
+    def __init__(self, enabled, stream=None):
+        self.enabled = enabled
+        self.stream = stream or sys.stderr
+        self._lock = threading.Lock()
+        self.label, self.total, self.done, self._shown = "", 0, 0, 0.0
+
+    def start(self, label, total):
+        self.label, self.total, self.done = label, total, 0
+        self._show(force=True)
+
+    def advance(self, n=1):
+        if self.enabled:
+            with self._lock:
+                self.done += n
+                self._show()
+
+    def _show(self, force=False):
+        now = time.monotonic()
+        if not self.enabled or not (force or self.done >= self.total or now - self._shown > 0.2):
+            return
+        self._shown = now
+        share = min(1.0, self.done / self.total) if self.total else 1.0
+        end = "\n" if self.done >= self.total else ""
+        self.stream.write(f"\r{self.label:<9} [{'#' * int(30 * share):<30}] {100 * share:5.1f}% "
+                          f"{self.done}/{self.total}{end}")
+        self.stream.flush()
 
 
 def _one_list(column):
@@ -195,72 +241,175 @@ def run_job(config, out_dir, scheduler=None, progress=False):
         Another run is writing to ``out_dir``, or it holds another configuration's results.
     """
     with OutputStore(out_dir).locked(), _Workers(scheduler) as workers:
-        return _run(config, out_dir, scheduler, workers, progress)
+        return _run(config, out_dir, scheduler, workers, _Progress(progress))
+
+
+def _shard_groups(counts, limit):
+    """Consecutive shard ranges ``(first, stop)`` of at most ``limit`` records each (a
+    larger shard alone); empty shards are left out."""
+    groups, first, held = [], 0, 0
+    for shard, n in enumerate(counts):
+        if held and held + n > limit:
+            groups.append((first, shard))
+            first, held = shard, 0
+        held += n
+    if held:
+        groups.append((first, len(counts)))
+    return groups
+
+
+def _new(done, checksums):
+    """Mask of ``checksums`` not in ``done`` (an Arrow array of checksums)."""
+    if not len(checksums):
+        return np.zeros(0, bool)
+    known = pc.is_in(pa.array(checksums, pa.string()), value_set=done)
+    return ~known.to_numpy(zero_copy_only=False)
+
+
+@dataclass
+class _Staged:
+    """What a run staged, for its commit."""
+
+    inputs: int
+    indexed: list
+    new_units: int = 0
+    pairs: int = 0
+    rejects: list = field(default_factory=list)
+    processed_files: list = field(default_factory=list)
+    superseded: dict = field(default_factory=dict)
+    delete: list = field(default_factory=list)
 
 
 def _stage(config, store, run_id, done, workers, progress):
-    """Index, group, compute and stage everything of a run, short of its commit."""
-    files = discover(config.inputs)
-    scratch = store.scratch(run_id)
-    per_task = int(np.clip(len(files) // (4 * workers.count), FILES_PER_TASK,
-                           FILES_PER_TASK_MAX))
-    indexed = workers.compute([dask.delayed(index_into)(c, str(scratch), i)
-                               for i, c in enumerate(_chunks(files, per_task))])
-    inputs = len(files)
-    del files  # the index tables hold the paths from here on
-    file_index = pa.concat_tables([read_table(f) for f, _ in indexed]
-                                  or [FILES_SCHEMA.empty_table()])
-    records = pa.concat_tables([read_table(r) for _, r in indexed]
-                               or [RECORDS_SCHEMA.empty_table()])
-    rejects = []
-    unreadable = file_index.filter(pc.is_valid(file_index.column("reject")))
-    for path, checksum, reason in zip(*(unreadable.column(k).to_pylist()
-                                        for k in ("path", "checksum", "reject"))):
-        key = read_reject_key(path, checksum)
-        if key not in done:
-            rejects.append({"input": path, "checksum": key, "reason": reason, "stage": "read"})
+    """Index, group, compute and stage everything of a run, short of its commit.
 
+    The driver holds one group of shards of the index at a time (:func:`_shard_groups`):
+    its memory does not grow with the archive.
+    """
+    scratch = store.scratch(run_id)
+    listed = list_inputs(config.inputs, scratch / "inputs.list")
+    per_task = int(np.clip(listed.count // (4 * workers.count), FILES_PER_TASK,
+                           FILES_PER_TASK_MAX))
+    ranges = listed.ranges(per_task)
+    progress.start("indexing", len(ranges))
+    indexed = workers.compute([dask.delayed(index_into)(listed.path, start, stop,
+                                                        str(scratch), i)
+                               for i, (start, stop) in enumerate(ranges)],
+                              lambda result: progress.advance())
+    staged = _Staged(listed.count, indexed)
+    for files_table, _, _ in indexed:
+        unreadable = read_table(files_table).filter(pc.is_valid(pc.field("reject")))
+        paths, checksums, reasons = (unreadable.column(k).to_pylist()
+                                     for k in ("path", "checksum", "reject"))
+        keys = [read_reject_key(p, c) for p, c in zip(paths, checksums)]
+        staged.rejects += [{"input": p, "checksum": k, "reason": r, "stage": "read"}
+                           for p, k, r, new in zip(paths, keys, reasons, _new(done, keys))
+                           if new]
+    counts = np.sum([c for _, _, c in indexed], axis=0) if indexed else np.zeros(SHARDS, int)
+    progress.start("computing", int(counts.sum()))
+
+    def each(result):
+        progress.advance(result["profiles"])
+
+    # The driver groups the next group while the workers compute: a group's tasks join the
+    # pool's queue behind the running group's, so no worker waits at a group's end. Two
+    # groups at most are in flight.
+    pending, tasks = [], 0  # (future, group) of the groups being computed, oldest first
+    with ThreadPoolExecutor(max_workers=2) as computing:
+        for number, (first, stop) in enumerate(_shard_groups(counts, RECORDS_PER_GROUP)):
+            group = _group(config, store, run_id, done, staged, read_shards(indexed, first, stop),
+                           number, tasks)
+            tasks += len(group.tasks)
+            progress.advance(group.skipped)  # rejects and done units: no task computes them
+            if group.tasks:
+                pending.append((computing.submit(workers.compute, group.tasks, each), group))
+            if len(pending) == 2:
+                future, oldest = pending.pop(0)
+                _collect(store, config, staged, future.result(), oldest)
+        for future, group in pending:
+            _collect(store, config, staged, future.result(), group)
+    for points in store.scratch(run_id).glob("points-*.npz"):
+        points.unlink()  # the points have served; the index tables make the manifest
+    if staged.rejects:
+        store.stage_table(run_id, "rejects", "rejects", {}, f"part-{run_id}.parquet",
+                          {"run_id": [run_id] * len(staged.rejects),
+                           **{k: [x[k] for x in staged.rejects]
+                              for k in ("input", "checksum", "reason", "stage")}})
+    if staged.superseded:
+        staged.delete = store.stage_without(
+            run_id, _TABLES[config.job], sorted({p for p, _ in staged.superseded.values()}),
+            set(staged.superseded))
+    return staged
+
+
+@dataclass
+class _Group:
+    """The new units of one group of shards and their dask tasks."""
+
+    new: list
+    tasks: list
+    processed_file: str
+    skipped: int
+
+
+def _group(config, store, run_id, done, staged, records, number, first_task):
+    """Group one group of shards' records into units, note their rejects, and make the
+    tasks that compute the new ones (task numbers from ``first_task``)."""
     if config.job == "fleet":
         units, unit_rejects = wheelset_units(records)
     else:
         units, unit_rejects = rail_units(records, config.section_length_m)
-    for r in unit_rejects:
-        if r.checksum not in done:
-            rejects.append({"input": "; ".join(unit_files(records, r.rows)),
-                            "checksum": r.checksum, "reason": r.reason, "stage": "compute"})
-    new = [u for u in units if u.checksum not in done]
-    del units
-
-    task = fleet_task if config.job == "fleet" else survey_task
+    for r, new in zip(unit_rejects, _new(done, [r.checksum for r in unit_rejects])):
+        if new:
+            staged.rejects.append({"input": "; ".join(unit_files(records, r.rows)),
+                                   "checksum": r.checksum, "reason": r.reason,
+                                   "stage": "compute"})
+    new = [u for u, is_new in zip(units, _new(done, [u.checksum for u in units])) if is_new]
     by_partition = {}
     for unit in new:
         by_partition.setdefault(unit.partition, []).append(unit)
     chunks = [c for part in sorted(by_partition)
               for c in _chunks(by_partition[part], config.units_per_task)]
     # The tasks read their units' rows from the scratch folder: the driver keeps no copies.
-    records_file = scratch / "records.arrow"
-    scratch.mkdir(parents=True, exist_ok=True)
-    save_task_records(records, chunks, records_file)
-    del records
-    results = workers.compute([dask.delayed(task)(run_id, i, c, str(records_file), config,
-                                                  str(store.root))
-                               for i, c in enumerate(chunks)], progress)
-    del by_partition, chunks
-    shutil.rmtree(scratch, ignore_errors=True)  # the points files have served
+    records_file = str(store.scratch(run_id) / f"units-{number:05d}.arrow")
+    if chunks:
+        save_task_records(records, chunks, records_file)
+    task = fleet_task if config.job == "fleet" else survey_task
+    return _Group(new, [dask.delayed(task)(run_id, first_task + i, c, (records_file, i), config,
+                                           str(store.root)) for i, c in enumerate(chunks)],
+                  str(store.scratch(run_id) / f"processed-{number:05d}.arrow"),
+                  records.num_rows - sum(len(u.rows) for u in new))
+
+
+def _collect(store, config, staged, results, group):
+    """Add a computed group's results to ``staged``; find the units its units supersede."""
     processed = [c for r in results for c in r["processed"]]
-    rejects += [x for r in results for x in r["rejects"]]
-    pairs = sum(r["pairs"] for r in results)
-    if rejects:
-        store.stage_table(run_id, "rejects", "rejects", {}, f"part-{run_id}.parquet",
-                          {"run_id": [run_id] * len(rejects),
-                           **{k: [x[k] for x in rejects] for k in ("input", "checksum",
-                                                                   "reason", "stage")}})
+    staged.rejects += [x for r in results for x in r["rejects"]]
+    staged.pairs += sum(r["pairs"] for r in results)
+    staged.new_units += len(group.new)
+    _write_ipc(group.processed_file, pa.table({"checksum": pa.array(processed, pa.string())}))
+    staged.processed_files.append(group.processed_file)
     computed = set(processed)
-    superseded = _superseded(store, config.job, [u for u in new if u.checksum in computed])
-    delete = store.stage_without(run_id, _TABLES[config.job],
-                                 sorted({p for p, _ in superseded.values()}),
-                                 set(superseded)) if superseded else []
-    return inputs, file_index, new, processed, rejects, pairs, superseded, delete
+    staged.superseded.update(_superseded(store, config.job,
+                                         [u for u in group.new if u.checksum in computed]))
+
+
+def _write_ipc(path, table):
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
+        writer.write_table(table)
+
+
+def stage_manifest(out_dir, run_id, row, indexed, processed_files):
+    """Stage the run's row of ``runs`` (a task: its lists of inputs and of processed units
+    come from the scratch folder, so the driver never holds them)."""
+    files = pa.concat_tables([read_table(f) for f, _, _ in indexed]
+                             or [FILES_SCHEMA.empty_table()])
+    processed = pa.concat_tables([read_table(f) for f in processed_files]
+                                 or [pa.table({"checksum": pa.array([], pa.string())})])
+    OutputStore(out_dir).stage_run(run_id, {
+        **row, "input_paths": _one_list(files.column("path")),
+        "input_checksums": _one_list(files.column("checksum")),
+        "processed_checksums": _one_list(processed.column("checksum"))})
 
 
 def _run(config, out_dir, scheduler, workers, progress):
@@ -269,36 +418,39 @@ def _run(config, out_dir, scheduler, workers, progress):
     run_id = new_run_id()
     store = OutputStore(out_dir)
     recovered = store.recover()
-    runs = store.runs()
-    store.check_config(config.checksum, config.path, runs)
-    done = store.processed(runs)
+    store.check_config(config.checksum, config.path)
+    done = store.processed()
     try:
         staged = _stage(config, store, run_id, done, workers, progress)
     except BaseException:
         store.discard(run_id)  # nothing is committed yet: leave no scratch or staged files
         raise
-    inputs, file_index, new, processed, rejects, pairs, superseded, delete = staged
-    summary = RunSummary(run_id, inputs, len(new), pairs, rejects,
+    del done
+    summary = RunSummary(run_id, staged.inputs, staged.new_units, staged.pairs, staged.rejects,
                          time.perf_counter() - start, recovered)
-    if not new and not rejects:
+    if not staged.new_units and not staged.rejects:
         store.discard(run_id)
         if config.job == "survey":
             write_sections(store, config)  # repairs a run killed after its commit
         return summary  # nothing new: the output folder stays as it was
-    store.commit(run_id, {
+    row = {
         "run_id": run_id, "job": config.job, "started_at": np.datetime64(started_at, "us"),
         "finished_at": np.datetime64(datetime.now(timezone.utc).replace(tzinfo=None), "us"),
         "config_path": str(config.path), "config_checksum": config.checksum,
         "config_text": config.text, "code_version": __version__,
         "scheduler": scheduler or "local processes",
-        "inputs": inputs, "new_units": len(new), "pairs": pairs, "rejects": len(rejects),
-        "seconds": summary.seconds,
-        "input_paths": _one_list(file_index.column("path")),
-        "input_checksums": _one_list(file_index.column("checksum")),
-        "processed_checksums": processed,
-        "rejected_checksums": [x["checksum"] for x in rejects],
-        "superseded_checksums": sorted(superseded),
-    }, delete)
+        "inputs": staged.inputs, "new_units": staged.new_units, "pairs": staged.pairs,
+        "rejects": len(staged.rejects), "seconds": summary.seconds,
+        "rejected_checksums": [x["checksum"] for x in staged.rejects],
+        "superseded_checksums": sorted(staged.superseded),
+    }
+    try:
+        workers.compute([dask.delayed(stage_manifest)(str(store.root), run_id, row,
+                                                      staged.indexed, staged.processed_files)])
+    except BaseException:
+        store.discard(run_id)
+        raise
+    store.commit(run_id, staged.delete)
     if config.job == "survey":
         write_sections(store, config)
     summary.seconds = time.perf_counter() - start

@@ -131,36 +131,54 @@ class OutputStore:
                 dropped.append(run_dir.name)
         return rolled, dropped
 
-    def runs(self):
-        """The committed runs, as a pandas DataFrame (empty when there are none)."""
+    def runs(self, columns=None):
+        """The committed runs, as a pandas DataFrame (empty when there are none); only
+        ``columns`` if given (a run's lists of inputs are long: a nightly run lists the
+        whole archive)."""
         import pandas as pd
 
         files = sorted((self.root / "runs").glob("part-*.parquet"))
         if not files:
             return pd.DataFrame()
-        return pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
+        return pd.concat([pq.read_table(f, columns=_present(f, columns)).to_pandas()
+                          for f in files], ignore_index=True)
 
-    def processed(self, runs=None):
+    def processed(self):
         """Checksums of every unit and input that a committed run processed or rejected and
         no later run superseded (a unit whose set of files comes back is computed again).
 
-        ``runs`` is :meth:`runs` when the caller has read it already.
+        Returns
+        -------
+        pyarrow.StringArray
+            Arrow rather than a Python set: it grows with the folder's history.
         """
-        done = set()
-        runs = self.runs() if runs is None else runs
-        if not len(runs):
-            return done
-        for _, run in runs.sort_values("run_id").iterrows():  # run ids sort by start time
-            for column in ("processed_checksums", "rejected_checksums"):
-                done.update(run[column])
-            superseded = run.get("superseded_checksums")
-            if isinstance(superseded, (list, np.ndarray)):  # runs of earlier versions have none
-                done.difference_update(superseded)
-        return done
+        import pyarrow.compute as pc
 
-    def check_config(self, checksum, path, runs=None):
+        lists = {"processed_checksums": "added", "rejected_checksums": "added",
+                 "superseded_checksums": "removed"}
+        parts = {"added": [], "removed": []}
+        # Run ids, and so the file names, sort by start time: the latest word wins.
+        for order, path in enumerate(sorted((self.root / "runs").glob("part-*.parquet"))):
+            table = pq.read_table(path, columns=_present(path, lists))
+            for column in table.column_names:  # runs of earlier versions supersede nothing
+                values = pc.list_flatten(table.column(column))
+                parts[lists[column]].append(pa.table({
+                    "checksum": values, "order": np.full(len(values), order, np.int32)}))
+        if not parts["added"]:
+            return pa.array([], pa.string())
+        last = {kind: (pa.concat_tables(tables) if tables else
+                       pa.table({"checksum": pa.array([], pa.string()),
+                                 "order": pa.array([], pa.int32())}))
+                .group_by("checksum").aggregate([("order", "max")])
+                .rename_columns({"order_max": kind}) for kind, tables in parts.items()}
+        both = last["added"].join(last["removed"], "checksum", join_type="left outer")
+        keep = pc.or_kleene(pc.is_null(both.column("removed")),
+                            pc.greater(both.column("added"), both.column("removed")))
+        return both.filter(keep).column("checksum").combine_chunks()
+
+    def check_config(self, checksum, path):
         """Refuse to mix results of different configurations in one output folder."""
-        runs = self.runs() if runs is None else runs
+        runs = self.runs(["config_checksum"])
         if len(runs) and checksum not in set(runs["config_checksum"]):
             raise InputError(self.root, f"holds results of another configuration than {path}; "
                              "use a new --out folder for a changed configuration")
@@ -223,17 +241,27 @@ class OutputStore:
                         pq.read_schema(path).metadata))
         return delete
 
-    def commit(self, run_id, run_row, delete=()):
-        """Publish every file staged by ``run_id``, delete the published files ``delete``
-        (paths relative to the output folder) and add the run's row to ``runs``, last.
+    def runs_file(self, run_id):
+        """Where ``run_id`` stages its row of ``runs`` (relative to its staging folder)."""
+        return f"runs/part-{run_id}.parquet"
 
-        The row is staged as a Parquet file like the others (its lists of checksums can be
-        long); ``COMMIT`` names the files, so a cut-short publish is finished on recovery.
+    def stage_run(self, run_id, run_row):
+        """Stage the run's row of ``runs``; list values may be Arrow arrays (long lists)."""
+        row = {k: v if isinstance(v, pa.Array) else [v] for k, v in run_row.items()}
+        write_parquet(self.staging_root / run_id / self.runs_file(run_id),
+                      to_arrow("runs", row), use_dictionary=False)
+
+    def commit(self, run_id, delete=()):
+        """Publish every file staged by ``run_id``, delete the published files ``delete``
+        (paths relative to the output folder) and add the run's row to ``runs`` (staged by
+        :meth:`stage_run`), last.
+
+        ``COMMIT`` names the files, so a cut-short publish is finished on recovery.
         """
         run_dir = self.staging_root / run_id
-        runs_file = f"runs/part-{run_id}.parquet"
-        row = {k: v if isinstance(v, pa.Array) else [v] for k, v in run_row.items()}
-        write_parquet(run_dir / runs_file, to_arrow("runs", row), use_dictionary=False)
+        runs_file = self.runs_file(run_id)
+        if not (run_dir / runs_file).exists():
+            raise RuntimeError(f"run {run_id} has no staged row of runs: nothing to commit")
         files = sorted(str(p.relative_to(run_dir)) for p in run_dir.rglob("*.parquet")
                        if str(p.relative_to(run_dir)) != runs_file
                        and p.relative_to(run_dir).parts[0] != SCRATCH)
@@ -266,3 +294,11 @@ class OutputStore:
         shutil.rmtree(run_dir)
         if not any(self.staging_root.iterdir()):
             self.staging_root.rmdir()
+
+
+def _present(path, columns):
+    """Those of ``columns`` (all if None) that the Parquet file ``path`` has."""
+    if columns is None:
+        return None
+    names = set(pq.read_schema(path).names)
+    return [c for c in columns if c in names]
