@@ -447,6 +447,7 @@ def test_groups_of_shards_give_the_same_tables(fleet, tmp_path, monkeypatch):
     groups = []
     read = run.read_shards
     monkeypatch.setattr(run, "RECORDS_PER_GROUP", 10)
+    monkeypatch.setattr(run, "RECORDS_PER_WORKER", 1)
     monkeypatch.setattr(run, "read_shards", lambda *a: groups.append(a[1:]) or read(*a))
     summary = run_job(load_config(cfg), tmp_path / "grouped")
     assert len(groups) == 3  # one shard per vehicle: 16 profiles each, over the limit

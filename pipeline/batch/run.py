@@ -53,8 +53,11 @@ from .units import rail_units, save_task_records, unit_files, wheelset_units
 #: over small tasks.
 FILES_PER_TASK = 64
 FILES_PER_TASK_MAX = 512
-#: Records (profiles) the driver groups into units at a time, a group of index shards.
+#: Records (profiles) the driver groups into units at a time, a group of index shards: at
+#: least this many, and ``RECORDS_PER_WORKER`` per worker, so a cluster's workers all have
+#: tasks of the two groups in flight.
 RECORDS_PER_GROUP = 8_000
+RECORDS_PER_WORKER = 4_000
 
 
 @dataclass
@@ -316,7 +319,8 @@ def _stage(config, store, run_id, done, workers, progress):
     # groups at most are in flight.
     pending, tasks = [], 0  # (future, group) of the groups being computed, oldest first
     with ThreadPoolExecutor(max_workers=2) as computing:
-        for number, (first, stop) in enumerate(_shard_groups(counts, RECORDS_PER_GROUP)):
+        limit = max(RECORDS_PER_GROUP, RECORDS_PER_WORKER * workers.count)
+        for number, (first, stop) in enumerate(_shard_groups(counts, limit)):
             group = _group(config, store, run_id, done, staged, read_shards(indexed, first, stop),
                            number, tasks)
             tasks += len(group.tasks)
