@@ -302,11 +302,15 @@ def _break_kernels(m):
 
 
 def _break_tests(data, normal, sigma, spacing):
-    """The junction tests: half-windows m (points) and chi2[s, g] of the test of half-window
-    m[s] at every gap g (0 where that window does not fit)."""
+    """The significant junction tests: chi2 of every test above :data:`BREAK_THRESHOLD` (or
+    NaN), its gap, half-window m (points) and window (points ``gap-m+1 .. gap+m``), in
+    order of half-window and then gap.
+
+    Only these can be a stretch's strongest significant test, and the stretches are searched
+    many times: a few hundred entries are quicker to search than every test."""
     n = data.shape[1]
     nb = 0.5 * (normal[:, :-1] + normal[:, 1:])
-    ms, rows = [], []
+    values, gaps, ms = [], [], []
     for h in BREAK_SCALES_MM:
         m = int(round(h / spacing))
         if m < 3 or 2 * m > n:
@@ -317,24 +321,30 @@ def _break_tests(data, normal, sigma, spacing):
             cy = np.convolve(data[0], kernel, mode="valid")
             cz = np.convolve(data[1], kernel, mode="valid")
             chi2[g0:g1 + 1] += (nb[0, g0:g1 + 1] * cy + nb[1, g0:g1 + 1] * cz) ** 2
-        ms.append(m)
-        rows.append(chi2 / sigma**2)
-    return np.array(ms, dtype=int), np.array(rows).reshape(len(rows), n - 1)
+        chi2 /= sigma**2
+        hits = np.flatnonzero(~(chi2 <= BREAK_THRESHOLD))
+        values.append(chi2[hits])
+        gaps.append(hits)
+        ms.append(np.full(hits.size, m))
+    if not values:
+        return np.zeros(0), *np.zeros((4, 0), dtype=int)
+    gaps, ms = np.concatenate(gaps), np.concatenate(ms)
+    return np.concatenate(values), gaps, ms, gaps - ms + 1, gaps + ms
 
 
-def _strongest_break(tests, a, b):
-    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1
-    (the smallest half-window and then the first gap among equals), or None."""
-    ms, chi2 = tests
-    gaps = np.arange(a, min(b, chi2.shape[1]))
-    if ms.size == 0 or gaps.size == 0:
-        return None
-    fits = (gaps >= (a + ms - 1)[:, None]) & (gaps <= (b - 1 - ms)[:, None])
-    scores = np.where(fits, chi2[:, gaps], -np.inf)
-    s, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
-    if not scores[s, i] > BREAK_THRESHOLD:
-        return None
-    return scores[s, i], int(gaps[i]), int(ms[s])
+def _strongest_breaks(tests, stretches):
+    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1,
+    for each stretch ``(a, b)`` (the smallest half-window and then the first gap among
+    equals), or None."""
+    chi2, gap, m, first, last = tests
+    if chi2.size == 0:
+        return [None] * len(stretches)
+    a, b = np.array(stretches).T
+    scores = np.where((first >= a[:, None]) & (last < b[:, None]), chi2, -np.inf)
+    k = np.argmax(scores, axis=1)  # the first of equals, in the order of the tests
+    best = scores[np.arange(k.size), k]
+    return [(value, g, w) if value > BREAK_THRESHOLD else None
+            for value, g, w in zip(best.tolist(), gap[k].tolist(), m[k].tolist())]
 
 
 @lru_cache(maxsize=256)
@@ -363,14 +373,15 @@ def _place_break(data, normal, gap, m, reach, a, b):
     if hi - lo + 1 < 8 or last < first:
         return gap, CURVATURE_JUMP
     q0, design = _placement_regressors(lo - gap, hi - gap, m, first - gap, last - gap)
-    nb = normal[:, gap] + normal[:, gap + 1]
-    nb = nb / np.hypot(nb[0], nb[1])
-    w = nb[0] * (data[0, lo:hi + 1] - data[0, gap]) + nb[1] * (data[1, lo:hi + 1] - data[1, gap])
+    ny, nz = normal[0, gap] + normal[0, gap + 1], normal[1, gap] + normal[1, gap + 1]
+    length = np.hypot(ny, nz)
+    w = ((ny / length) * (data[0, lo:hi + 1] - data[0, gap])
+         + (nz / length) * (data[1, lo:hi + 1] - data[1, gap]))
     w = w - q0 @ (q0.T @ w)
     best = (-1.0, gap, CURVATURE_JUMP)
     for kind, reg, norm in design:
         gain = (reg @ w) ** 2 / norm
-        i = int(np.argmax(gain))
+        i = int(gain.argmax())
         if gain[i] > best[0]:
             best = (gain[i], first + i, kind)
     return best[1], best[2]
@@ -388,8 +399,7 @@ def find_breaks(data, normal, sigma, spacing):
     todo = [(0, n)]
     while todo:
         found = []
-        for a, b in todo:
-            hit = _strongest_break(tests, a, b)
+        for (a, b), hit in zip(todo, _strongest_breaks(tests, todo)):
             if hit is None:
                 continue
             _, gap, m = hit
