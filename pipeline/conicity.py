@@ -80,7 +80,8 @@ class _PiecewiseLinear:
                                                    * np.diff(y_mm))))
 
     def _cell(self, y):
-        return np.clip(np.searchsorted(self.y, y, side="right") - 1, 0, self.y.size - 2)
+        return np.minimum(np.maximum(np.searchsorted(self.y, y, side="right") - 1, 0),
+                          self.y.size - 2)
 
     def delta_r(self, y):
         k = self._cell(y)
@@ -93,18 +94,37 @@ class _PiecewiseLinear:
 
     def level_crossing(self, energy, cell):
         """y in grid cell ``cell`` where P equals ``energy`` (P monotone there)."""
+        return self.crossing_in(cell)(energy)
+
+    def crossing_in(self, cell):
+        """:meth:`level_crossing` in the cells ``cell`` as a function of the energy alone:
+        an iteration that keeps its cells does what depends on them only once."""
         a = 0.5 * self.slope[cell]
         b = self.d[cell]
-        c = self.P[cell] - energy
-        h = self.y[cell + 1] - self.y[cell]
-        disc = np.sqrt(np.maximum(b * b - 4 * a * c, 0.0))
-        # The root in [0, h] of a t^2 + b t + c, written to avoid cancellation.
-        with np.errstate(invalid="ignore", divide="ignore"):
-            q = -0.5 * (b + np.where(b >= 0, disc, -disc))
-            t1 = np.where(q != 0, c / q, 0.0)
-            t2 = np.where(a != 0, q / a, np.where(b != 0, -c / b, 0.0))
-        t = np.where((t1 >= -1e-12) & (t1 <= h + 1e-12), t1, t2)
-        return self.y[cell] + np.clip(t, 0.0, h)
+        p = self.P[cell]
+        y0 = self.y[cell]
+        h = self.y[cell + 1] - y0
+        b2, a4, h_tol = b * b, 4 * a, h + 1e-12
+        sign = np.where(b >= 0, 1.0, -1.0)  # of the root that avoids cancellation
+        a_known = a != 0
+        b_known = b != 0
+        linear = not a_known.all()
+
+        def crossing(energy):
+            # The root in [0, h] of a t^2 + b t + c; the divisions only where they are
+            # defined, so that no caller needs to silence numpy.
+            c = p - energy
+            q = -0.5 * (b + sign * np.sqrt(np.maximum(b2 - a4 * c, 0.0)))
+            t1 = np.divide(c, q, out=np.zeros_like(c), where=q != 0)
+            if linear:
+                t2 = np.divide(-c, b, out=np.zeros_like(c), where=b_known)
+                t2 = np.divide(q, a, out=t2, where=a_known)
+            else:
+                t2 = q / a
+            t = np.where((t1 >= -1e-12) & (t1 <= h_tol), t1, t2)
+            return y0 + np.clip(t, 0.0, h)
+
+        return crossing
 
 
 def equivalent_conicity(y_mm, delta_r_mm, yhat_mm=None, method="klingel", e_mm=1500.0,
@@ -194,19 +214,18 @@ def _turning_points(f, yhat):
         k = np.searchsorted(left_env, energy, side="left")
         return bottom - k, bottom + j - 1
 
-    def width(energy, cell_a, cell_b):
-        n = np.size(energy)  # both turning points in one pass over the cells
-        both = f.level_crossing(np.concatenate((energy, energy)),
-                                np.concatenate((cell_a, cell_b)))
-        a, b = both[:n], both[n:]
-        return a, b, b - a
+    def width(crossing, energy):
+        """Both turning points in one pass over their cells (left ones first), and the
+        width between them."""
+        both = crossing(np.concatenate((energy, energy)))
+        return both, both[energy.size:] - both[:energy.size]
 
     levels = np.unique(np.concatenate((right_env, left_env)))
     levels = levels[(levels > p_bottom) & (levels <= e_max)]
     if levels.size == 0:  # no well: delta-r has no zero crossing with a restoring slope
         nothing = np.full(yhat.shape, np.nan)
         return nothing, nothing, np.zeros(yhat.shape, bool), np.zeros(yhat.shape, bool)
-    level_width = width(levels, *cells(levels))[2]
+    level_width = width(f.crossing_in(np.concatenate(cells(levels))), levels)[1]
     flat_width = _flat_width(f.y, f.d, bottom)
     flat = 2 * yhat <= flat_width + 1e-12
 
@@ -217,24 +236,27 @@ def _turning_points(f, yhat):
     lo = np.where(idx > 0, levels[np.maximum(idx - 1, 0)], p_bottom)
     w_hi = level_width[idx]
     w_lo = np.where(idx > 0, level_width[np.maximum(idx - 1, 0)], flat_width)
-    cell_a, cell_b = cells(hi)
+    crossing = f.crossing_in(np.concatenate(cells(hi)))  # the cells stay while E moves
+    twice = 2 * yhat
+    n = yhat.size
     with np.errstate(divide="ignore", invalid="ignore"):
-        share = np.clip((2 * yhat - w_lo) / (w_hi - w_lo), 0.0, 1.0)
-    energy = lo + np.nan_to_num(share, nan=0.5) * (hi - lo)
-    for _ in range(8):
-        a, b, w = width(energy, cell_a, cell_b)
-        if np.all(np.abs(w - 2 * yhat)[reachable] <= 1e-12):
-            break  # converged (Newton's steps are quadratic): more would change nothing
-        too_wide = w > 2 * yhat
-        hi = np.where(too_wide, energy, hi)
-        lo = np.where(too_wide, lo, energy)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dw = 1.0 / f.delta_r(b) - 1.0 / f.delta_r(a)
-            newton = energy - (w - 2 * yhat) / dw
-        inside = np.isfinite(newton) & (newton > lo) & (newton < hi)
-        energy = np.where(inside, newton, 0.5 * (lo + hi))
-    else:
-        a, b, w = width(energy, cell_a, cell_b)
+        share = np.clip((twice - w_lo) / (w_hi - w_lo), 0.0, 1.0)
+        energy = lo + np.nan_to_num(share, nan=0.5) * (hi - lo)
+        for _ in range(8):
+            both, w = width(crossing, energy)
+            error = w - twice
+            if np.all(np.abs(error)[reachable] <= 1e-12):
+                break  # converged (Newton's steps are quadratic): more would change nothing
+            too_wide = w > twice
+            hi = np.where(too_wide, energy, hi)
+            lo = np.where(too_wide, lo, energy)
+            slowness = 1.0 / f.delta_r(both)
+            newton = energy - error / (slowness[n:] - slowness[:n])
+            inside = np.isfinite(newton) & (newton > lo) & (newton < hi)
+            energy = np.where(inside, newton, 0.5 * (lo + hi))
+        else:
+            both, w = width(crossing, energy)
+    a, b = both[:n], both[n:]
     exists = reachable & (np.abs(w - 2 * yhat) <= 1e-3)
     jumped = np.flatnonzero(reachable & ~exists)  # rare: only these need the slower check
     exists[jumped] = _shallow_jump(f, lo[jumped], hi[jumped], energy[jumped], yhat[jumped])
