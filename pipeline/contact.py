@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided
 
 from .errors import InputError
 from .profiles import Profile
@@ -252,35 +252,36 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     u = u_start + h * np.arange(v.size + (n_shift - 1) * m)
     z_wheel = wheel.spline(u).astype(np.float32)
     z_wheel[np.isnan(z_wheel)] = -np.inf
-    windows = sliding_window_view(z_wheel, v.size)[::m][:n_shift][::-1]
+    # Row k is the wheel under the rail grid at shift k: z_wheel from (n_shift - 1 - k) m on.
+    windows = as_strided(z_wheel[(n_shift - 1) * m:], shape=(n_shift, v.size),
+                         strides=(-m * z_wheel.itemsize, z_wheel.itemsize), writeable=False)
     gap = z_rail - windows
     i = np.argmin(gap, axis=1)
     rows = np.arange(n_shift)
     touching = np.isfinite(gap[rows, i]) & (i > 0) & (i < v.size - 1)
 
-    ic = np.clip(i, 1, v.size - 2)
+    ic = np.minimum(np.maximum(i, 1), v.size - 2)
     near = v[ic][:, None] + h * np.array([-1.0, 0.0, 1.0])
     g0, g1, g2 = (rail.spline(near) - wheel.spline(near - (shifts + offset_mm)[:, None])).T
-    with np.errstate(invalid="ignore", divide="ignore"):
+    lo, hi = v[ic - 1], v[ic + 1]
+    rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
+    # The steps are never NaN (where a spline is NaN, so is the curvature, and the step is
+    # 0), and clipping to the neighbouring cells keeps an overflowed one finite.
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         curvature = g0 - 2 * g1 + g2
         delta = np.where(curvature > 0, 0.5 * (g0 - g2) / curvature, 0.0)
-    lo, hi = v[ic - 1], v[ic + 1]
-    vc = np.clip(v[ic] + np.nan_to_num(delta) * h, lo, hi)
-    d_rail, dd_rail = rail.spline_slope, rail.spline_curvature
-    d_wheel, dd_wheel = wheel.spline_slope, wheel.spline_curvature
-    for _ in range(2):
-        uc = vc - shifts - offset_mm
-        slope = d_rail(vc) - d_wheel(uc)
-        bend = dd_rail(vc) - dd_wheel(uc)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.where(bend > 0, slope / bend, 0.0)
-        vc = np.clip(vc - np.nan_to_num(step), lo, hi)
+        vc = np.minimum(np.maximum(v[ic] + delta * h, lo), hi)
+        for _ in range(2):
+            r, w = rail_at(vc), wheel_at(vc - shifts - offset_mm)
+            bend = r[:, 2] - w[:, 2]
+            step = np.where(bend > 0, (r[:, 1] - w[:, 1]) / bend, 0.0)
+            vc = np.minimum(np.maximum(vc - step, lo), hi)
 
     uc = vc - shifts - offset_mm
-    z_contact_wheel = wheel.spline(uc)
+    w = wheel_at(uc)
     nan = np.where(touching, 1.0, np.nan)
     wheel_y = uc * nan
-    tan_gamma = -d_wheel(uc) * nan
+    tan_gamma = -w[:, 1] * nan
     moved = np.abs(np.diff(wheel_y))
     jump = np.zeros(n_shift, dtype=bool)
     jump[1:] |= moved > JUMP_MM
@@ -289,7 +290,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
         wheel_y_mm=wheel_y,
         rail_y_mm=vc * nan,
         z_mm=rail.spline(vc) * nan,
-        rolling_radius_mm=(nominal_radius_mm + z_contact_wheel) * nan,
+        rolling_radius_mm=(nominal_radius_mm + w[:, 0]) * nan,
         tan_gamma_a=tan_gamma,
         flange=tan_gamma >= FLANGE_TAN_GAMMA,
         jump=jump,

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
 
 #: Distance of a wheel profile's origin, the taperline (measuring circle), from the flange
 #: back, mm (EN 13715): the flange back lies at y = -70 mm in the wheel frame.
@@ -120,14 +120,19 @@ class Profile:
         return CubicSpline(*self.samples(), extrapolate=False)
 
     @cached_property
-    def spline_slope(self):
-        """First derivative of :attr:`spline`."""
-        return self.spline.derivative(1)
+    def spline_derivatives(self):
+        """:attr:`spline`, its first and its second derivative as the three columns of one
+        piecewise polynomial: the contact search wants them at the same points, and one
+        evaluation finds each point's interval once.
 
-    @cached_property
-    def spline_curvature(self):
-        """Second derivative of :attr:`spline`."""
-        return self.spline.derivative(2)
+        Each column holds the coefficients of its own spline (the derivatives' padded with
+        leading zeros), so its values are those of that spline to the bit."""
+        parts = (self.spline, self.spline.derivative(1), self.spline.derivative(2))
+        order = parts[0].c.shape[0]
+        c = np.zeros((order, parts[0].c.shape[1], len(parts)))
+        for column, part in enumerate(parts):
+            c[order - part.c.shape[0]:, :, column] = part.c
+        return PPoly.construct_fast(c, parts[0].x, extrapolate=False)
 
     def mirrored(self):
         """The mirror image y -> -y (a left-hand definition from a right-hand one, or back)."""
