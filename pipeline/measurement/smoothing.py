@@ -144,7 +144,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.interpolate import CubicSpline, make_smoothing_spline
-from scipy.linalg import solveh_banded
+from scipy.linalg.lapack import dpbsv
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 #: Spacing of the resampled profile, mm.
@@ -205,6 +205,11 @@ _WINDOW_TO_PENALTY = 4.0 ** -6
 # 0.163 * sqrt(40 s / H) (measured on white noise).
 _NOISE_AT_WINDOW = 0.163
 _THIRD_DIFFERENCE = np.array([-1.0, 3.0, -3.0, 1.0])
+# The third-difference penalty's terms: diagonal k of the normal equations, offset a, and
+# the product of the two coefficients.
+_PENALTY_TERMS = [(k, a) for k in range(4) for a in range(4 - k)]
+_PENALTY_PRODUCTS = np.array([_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k]
+                              for k, a in _PENALTY_TERMS])
 # Quadratic extrapolations of three points either side to the middle of a gap: value and
 # slope (per point) from the left minus those from the right.
 _JOIN_VALUE = np.array([3 / 8, -5 / 4, 15 / 8, -15 / 8, 5 / 4, -3 / 8])
@@ -262,26 +267,39 @@ def whittaker(data, lam, joins=(), join_kinds=(), weights=None, slope=None):
     ab[band] = 1.0 if weights is None else weights
     if weights is not None:
         data = data * weights
-    for k in range(4):
-        for a in range(4 - k):
-            ab[band - k, a + k:a + k + n - 3] += lam * (_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k])
+    for (k, a), term in zip(_PENALTY_TERMS, _PENALTY_PRODUCTS[:, None] * lam):
+        ab[band - k, a + k:a + k + n - 3] += term
     if slope is not None:
         ab[band, :-1] += slope
         ab[band, 1:] += slope
         ab[band - 1, 1:] -= slope
-    weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
-    rows, columns, values = [], [], []
-    for b, kind in zip(joins, join_kinds):
-        start = b - 2
-        if start < 0 or start + 6 > n:
-            continue
-        for row in (_JOIN_VALUE, _JOIN_SLOPE) if kind == CURVATURE_JUMP else (_JOIN_VALUE,):
-            rows.append(band - _JOIN_J + _JOIN_I)
-            columns.append(start + _JOIN_J)
-            values.append(((weight * row)[:, None] * row[None, :])[_JOIN_I, _JOIN_J])
-    if rows:  # in join order, as the constraints were added one by one
-        np.add.at(ab, (np.concatenate(rows), np.concatenate(columns)), np.concatenate(values))
-    return solveh_banded(ab, data.T, check_finite=False).T
+    if len(joins):
+        weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
+        value, tangent = (((weight * row)[:, None] * row[None, :])[_JOIN_I, _JOIN_J]
+                          for row in (_JOIN_VALUE, _JOIN_SLOPE))
+        columns, values = [], []
+        for b, kind in zip(joins, join_kinds):
+            start = b - 2
+            if start < 0 or start + 6 > n:
+                continue
+            for block in (value, tangent) if kind == CURVATURE_JUMP else (value,):
+                columns.append(start + _JOIN_J)
+                values.append(block)
+        if columns:  # in join order, as the constraints were added one by one
+            np.add.at(ab, (np.tile(band - _JOIN_J + _JOIN_I, len(columns)),
+                           np.concatenate(columns)), np.concatenate(values))
+    return _solve_banded_spd(ab, data.T).T
+
+
+def _solve_banded_spd(ab, b):
+    """:func:`scipy.linalg.solveh_banded` (upper form) without its input checks, which cost
+    as much as the solve on the short systems here: the same LAPACK ``pbsv``."""
+    _, x, info = dpbsv(ab, b)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{info}th leading minor not positive definite")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal pbsv")
+    return x
 
 
 # ----------------------------------------------------------------------------------------
@@ -439,14 +457,15 @@ def detect_grid(values, tolerance_mm=GRID_TOLERANCE_MM, max_divisor=8):
     d = d[d > tolerance_mm]
     if d.size < 10:
         return 0.0
-    smallest = float(d.min())
-    head = d[:32]  # most candidates fail on the first differences already
-    for m in range(1, max_divisor + 1):
-        g = smallest / m
-        if g < 10 * tolerance_mm:
-            break
-        if (np.all(np.abs(head - g * np.round(head / g)) <= tolerance_mm)
-                and np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm)):
+    candidates = float(d.min()) / np.arange(1, max_divisor + 1)
+    candidates = candidates[candidates >= 10 * tolerance_mm]
+    # Most candidates fail on the first differences already: those are tested for all
+    # candidates at once, all differences only for the candidates that pass.
+    head = d[None, :32]
+    step = candidates[:, None]
+    passing = np.all(np.abs(head - step * np.round(head / step)) <= tolerance_mm, axis=1)
+    for g in candidates[passing].tolist():
+        if np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm):
             # Equal steps and no repeated value: a sampling step (points exported at a
             # fixed y spacing), not a grid the values were snapped to.
             if d.size == v.size - 1 and np.unique(np.round(d / g)).size == 1:
