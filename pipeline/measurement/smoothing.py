@@ -234,7 +234,21 @@ def point_spacing(y_mm, z_mm, span=10):
     n = np.size(y_mm)
     span = max(1, min(span, (n - 1) // 4))
     chord = np.hypot(y_mm[span:] - y_mm[:-span], z_mm[span:] - z_mm[:-span])
-    return float(np.median(chord) / span)
+    return float(_median(chord) / span)
+
+
+def _median(values):
+    """:func:`numpy.median` of a 1-D float array without its general machinery, which costs
+    more than the partition: the same partition, the mean of the middle one or two values,
+    NaN if there is none or any value is NaN."""
+    n = values.size
+    k = n // 2
+    if n == 0:
+        return np.nan
+    part = np.partition(values, [k, n - 1] if n % 2 else [k - 1, k, n - 1])
+    if np.isnan(part[-1]):
+        return np.nan
+    return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
 
 
 def penalty(window_mm, spacing_mm):
@@ -644,6 +658,20 @@ def _piece_max(values, edges, reach):
     return maximum_filter1d(spread_out, 2 * reach + 1)[at]
 
 
+def _piece_mean(values, edges, size):
+    """Running mean of ``size`` points (:func:`scipy.ndimage.uniform_filter1d`, mode
+    ``reflect``) of each piece ``edges[k] .. edges[k+1]-1`` on its own.
+
+    The penalty amplifies rounding, so each piece keeps the running sum it has filtered
+    alone: the pieces are the rows of one array, each starting the row and followed by its
+    reflection as the filter extends a line, so that one call filters them all."""
+    length = np.diff(edges)[:, None]
+    j = np.arange(length.max() + size // 2)
+    period = j % (2 * length)
+    rows = values[edges[:-1, None] + np.where(period < length, period, 2 * length - 1 - period)]
+    return uniform_filter1d(rows, size, axis=1)[j < length]
+
+
 def _resolved_on_grid(kappa, edges, data, normal, resolution, sigma):
     """Per point: whether the curvature of its piece shows on a digitising grid.
 
@@ -736,9 +764,7 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     with np.errstate(divide="ignore"):
         h_arc = (tolerance / (ARC_BIAS_COEFFICIENT * kmax**3)) ** 0.25
     log_h = np.log(np.clip(np.minimum(h_noise, h_arc), WINDOW_MIN_MM, None))
-    # Piece by piece: the penalty amplifies rounding, so the running mean is kept as it was.
-    h = np.exp(np.concatenate([uniform_filter1d(log_h[a:b], 2 * smooth + 1)
-                               for a, b in zip(edges[:-1], edges[1:])]))
+    h = np.exp(_piece_mean(log_h, edges, 2 * smooth + 1))
     lam = np.where(cut, 0.0, penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s))
 
     grid = [detect_grid(row) for row in data]
