@@ -82,15 +82,23 @@ class _Tables:
     def add(self, table, partition, columns):
         """Add rows: array values are columns, scalars repeat over the arrays' length."""
         bucket = self.rows[(table, partition)]
-        n = next((len(v) for v in columns.values() if np.ndim(v)), 1)
-        for k, v in columns.items():
-            bucket[k].append(v if np.ndim(v) else [v] * n)
+        is_column = [_is_column(v) for v in columns.values()]
+        n = next((len(v) for v, c in zip(columns.values(), is_column) if c), 1)
+        for (k, v), c in zip(columns.items(), is_column):
+            bucket[k].append(v if c else [v] * n)
 
     def stage(self, store, run_id, task_id):
         for (table, partition), columns in self.rows.items():
             name = f"part-{run_id}-{task_id:05d}.parquet"
             store.stage_table(run_id, table[0], table[1], dict(partition), name,
                               {k: _joined(chunks) for k, chunks in columns.items()})
+
+
+def _is_column(value):
+    """Whether a value of :meth:`_Tables.add` is a column (``np.ndim`` > 0); the common
+    scalars are told apart without it, as a summary row has dozens of them."""
+    scalar = isinstance(value, (str, int, float, type(None), np.generic))
+    return not scalar and np.ndim(value) > 0
 
 
 def _joined(chunks):
@@ -160,6 +168,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     measured = min((m["measured_at"] for m in metas if m.get("measured_at")), default=None)
     mileage = max((m["mileage_km"] for m in metas if m.get("mileage_km") is not None),
                   default=None)
+    measured_at = _wall_clock(measured)
     partition = unit.partition
     keys = {"unit_checksum": unit.checksum, "run_id": run_id}
     base_flags = [f"{side} wheel: {w}" for side in ("right", "left") for w in info[side]["warnings"]]
@@ -169,7 +178,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                        diameters["right"], diameters["left"])
         table, curve, values, flags = _pair(setup, config)
         row = {**keys, "vehicle": unit.key[1], "axle": unit.key[2],
-               "measured_at": _wall_clock(measured),
+               "measured_at": measured_at,
                "mileage_km": mileage, "rail_right": config.rail_right,
                "rail_left": config.rail_left, **_setup_columns(setup, config, load_case),
                "diameter_right_mm": diameters["right"], "diameter_left_mm": diameters["left"],
@@ -194,7 +203,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
         inside = np.isfinite(z)
         tables.add(("profiles", "wheel_profiles"), partition,
                    {**keys, "vehicle": unit.key[1], "axle": unit.key[2], "side": side,
-                    "measured_at": _wall_clock(measured),
+                    "measured_at": measured_at,
                     "y_mm": grid[inside], "z_mm": z[inside]})
     return pairs
 

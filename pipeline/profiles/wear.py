@@ -68,8 +68,7 @@ def flange_height_mm(y_mm, z_mm):
         Arrays of different length, not finite, y not ascending, or a profile without its
         flange tip at negative y or without y = 0.
     """
-    y, z = _wheel(y_mm, z_mm)
-    return float(z.max() - _z_taperline(y, z))
+    return _flange_height(*_wheel(y_mm, z_mm))
 
 
 def flange_thickness_mm(y_mm, z_mm):
@@ -91,8 +90,7 @@ def flange_thickness_mm(y_mm, z_mm):
     ValueError
         As :func:`flange_height_mm`, or a flange lower than 10 mm.
     """
-    y, z = _wheel(y_mm, z_mm)
-    return float(_sd_y(y, z) - FLANGE_BACK_Y_MM)
+    return _flange_thickness(_sd_y(*_wheel(y_mm, z_mm)))
 
 
 def qr_mm(y_mm, z_mm):
@@ -115,7 +113,7 @@ def qr_mm(y_mm, z_mm):
         As :func:`flange_thickness_mm`.
     """
     y, z = _wheel(y_mm, z_mm)
-    return float(_sd_y(y, z) - _flank_y(y, z, z.max() - QR_DEPTH_MM))
+    return _qr(y, z, _sd_y(y, z))
 
 
 def wear_parameters(y_mm, z_mm):
@@ -132,9 +130,11 @@ def wear_parameters(y_mm, z_mm):
     ValueError
         As :func:`flange_thickness_mm`.
     """
-    return {"flange_height_mm": flange_height_mm(y_mm, z_mm),
-            "flange_thickness_mm": flange_thickness_mm(y_mm, z_mm),
-            "qr_mm": qr_mm(y_mm, z_mm)}
+    y, z = _wheel(y_mm, z_mm)  # checked once, and the Sd point found once
+    height = _flange_height(y, z)
+    sd_y = _sd_y(y, z)
+    return {"flange_height_mm": height, "flange_thickness_mm": _flange_thickness(sd_y),
+            "qr_mm": _qr(y, z, sd_y)}
 
 
 def _wheel(y_mm, z_mm):
@@ -153,6 +153,18 @@ def _wheel(y_mm, z_mm):
     if y[np.argmax(z)] >= 0:
         raise ValueError("flange tip (largest z) is not at negative y: not an engine-frame wheel")
     return y, z
+
+
+def _flange_height(y, z):
+    return float(z.max() - _z_taperline(y, z))
+
+
+def _flange_thickness(sd_y):
+    return float(sd_y - FLANGE_BACK_Y_MM)
+
+
+def _qr(y, z, sd_y):
+    return float(sd_y - _flank_y(y, z, z.max() - QR_DEPTH_MM))
 
 
 def _z_taperline(y, z):
