@@ -143,9 +143,11 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_smoothing_spline
+from scipy.interpolate import make_smoothing_spline
 from scipy.linalg.lapack import dpbsv
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+from ..profiles.base import not_a_knot_spline
 
 #: Spacing of the resampled profile, mm.
 RESAMPLE_STEP_MM = 0.05
@@ -871,6 +873,6 @@ def _densify(y, z, per_mm=DENSIFY_PER_MM):
     t, y, z = t[keep], y[keep], z[keep]
     if t.size < 4:
         return y, z
-    curve = CubicSpline(t, np.vstack((y, z)), axis=1)
+    curve = not_a_knot_spline(t, np.column_stack((y, z)))
     fine = np.linspace(0.0, t[-1], int(np.ceil(t[-1] * per_mm)) + 1)
-    return curve(fine)
+    return curve(fine).T

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PPoly
+from scipy.interpolate import PPoly
+from scipy.linalg.lapack import dgtsv
 
 #: Distance of a wheel profile's origin, the taperline (measuring circle), from the flange
 #: back, mm (EN 13715): the flange back lies at y = -70 mm in the wheel frame.
@@ -31,6 +32,62 @@ TAPERLINE_FROM_FLANGE_BACK_MM = 70.0
 #: Spacing of the dense samples the contact search uses, mm. A cubic spline through samples
 #: this close follows an R13 arc within 1e-6 mm and a curvature jump within 1e-5 mm.
 SAMPLE_STEP_MM = 0.02
+
+
+def not_a_knot_spline(x, y, extrapolate=True):
+    """The not-a-knot cubic spline through ``(x, y)``: :class:`scipy.interpolate.CubicSpline`
+    with its default end conditions, as a :class:`~scipy.interpolate.PPoly`.
+
+    The same arithmetic (tridiagonal system, LAPACK ``gtsv``, Hermite coefficients), so
+    the same coefficients to the bit, without CubicSpline's general input handling, which
+    costs twice the computation on the profiles here (a wheel builds two splines).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Strictly increasing, n >= 4.
+    y : ndarray, shape (n,) or (n, k)
+        Values at ``x``; each column is a spline.
+    extrapolate : bool
+
+    Raises
+    ------
+    ValueError
+        As CubicSpline, where x or y are not finite.
+    """
+    if not np.isfinite(x).all():
+        raise ValueError("`x` must contain only finite values.")
+    if not np.isfinite(y).all():
+        raise ValueError("`y` must contain only finite values.")
+    n = x.size
+    dx = x[1:] - x[:-1]
+    dxr = dx.reshape((n - 1,) + (1,) * (y.ndim - 1))
+    slope = (y[1:] - y[:-1]) / dxr
+    # Derivatives s at the points: rows i = 1 .. n-2 continue the curvature, the first and
+    # last rows continue the third derivative across the second and last-but-one points.
+    lower, diagonal, upper = np.zeros(n - 1), np.empty(n), np.zeros(n - 1)
+    b = np.empty(y.shape)
+    diagonal[1:-1] = 2 * (dx[:-1] + dx[1:])
+    upper[1:] = dx[:-1]
+    lower[:-1] = dx[1:]
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    d = x[2] - x[0]
+    diagonal[0], upper[0] = dx[1], d
+    b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
+    d = x[-1] - x[-3]
+    diagonal[-1], lower[-1] = dx[-2], d
+    b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
+    *_, s, info = dgtsv(lower, diagonal, upper, b.reshape(n, -1), 1, 1, 1, 1)
+    if info > 0:
+        raise np.linalg.LinAlgError("singular matrix")
+    s = s.reshape(y.shape)
+    t = (s[:-1] + s[1:] - 2 * slope) / dxr
+    c = np.empty((4, n - 1) + y.shape[1:])
+    c[0] = t / dxr
+    c[1] = (slope - s[:-1]) / dxr - t
+    c[2] = s[:-1]
+    c[3] = y[:-1]
+    return PPoly.construct_fast(c, x, extrapolate)
 
 
 @dataclass(frozen=True)
@@ -117,7 +174,7 @@ class Profile:
     @cached_property
     def spline(self):
         """Cubic spline of the dense samples: fast value and derivatives for the contact search."""
-        return CubicSpline(*self.samples(), extrapolate=False)
+        return not_a_knot_spline(*self.samples(), extrapolate=False)
 
     @cached_property
     def spline_derivatives(self):
@@ -211,7 +268,7 @@ class PointsProfile(Profile):
         super().__init__(name, kind, y[0], y[-1])
         self.y_points_mm = y
         self.z_points_mm = z
-        self._curve = CubicSpline(y, z, extrapolate=False)
+        self._curve = not_a_knot_spline(y, z, extrapolate=False)
 
     def z_mm(self, y_mm, derivative=0):
         out = self._curve(np.asarray(y_mm, dtype=float), derivative)
