@@ -182,14 +182,15 @@ class Profile:
         piecewise polynomial: the contact search wants them at the same points, and one
         evaluation finds each point's interval once.
 
-        Each column holds the coefficients of its own spline (the derivatives' padded with
-        leading zeros), so its values are those of that spline to the bit."""
-        parts = (self.spline, self.spline.derivative(1), self.spline.derivative(2))
-        order = parts[0].c.shape[0]
-        c = np.zeros((order, parts[0].c.shape[1], len(parts)))
-        for column, part in enumerate(parts):
-            c[order - part.c.shape[0]:, :, column] = part.c
-        return PPoly.construct_fast(c, parts[0].x, extrapolate=False)
+        Each column holds the coefficients of its own spline (those of the derivatives as
+        ``PPoly.derivative`` makes them, padded with leading zeros), so its values are that
+        spline's to the bit."""
+        spline = self.spline
+        c = np.zeros(spline.c.shape + (3,))
+        c[:, :, 0] = spline.c
+        c[1:, :, 1] = spline.c[:3] * np.array([3.0, 2.0, 1.0])[:, None]
+        c[2:, :, 2] = spline.c[:2] * np.array([6.0, 2.0])[:, None]
+        return PPoly.construct_fast(c, spline.x, extrapolate=False)
 
     def mirrored(self):
         """The mirror image y -> -y (a left-hand definition from a right-hand one, or back)."""
