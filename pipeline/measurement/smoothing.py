@@ -224,7 +224,8 @@ KINK, CURVATURE_JUMP = 0, 1
 
 def curve_parameter(y_mm, z_mm):
     """Cumulative chord length along the points, mm."""
-    return np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(y_mm), np.diff(z_mm)))))
+    y, z = np.asarray(y_mm), np.asarray(z_mm)
+    return np.concatenate(([0.0], np.cumsum(np.hypot(y[1:] - y[:-1], z[1:] - z[:-1]))))
 
 
 def point_spacing(y_mm, z_mm, span=10):

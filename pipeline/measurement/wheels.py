@@ -87,7 +87,8 @@ def taperline_z(y_mm, z_mm, half_width_mm=TAPERLINE_FIT_MM):
     if np.count_nonzero(near) < 5 or not y_mm[near].min() < 0.0 < y_mm[near].max():
         return None
     y = y_mm[near]
-    basis = np.column_stack((np.ones(y.size), y, y * y))
+    basis = np.empty((y.size, 3))
+    basis[:, 0], basis[:, 1], basis[:, 2] = 1.0, y, y * y
     return float(np.linalg.lstsq(basis, z_mm[near], rcond=None)[0][0])
 
 
@@ -203,8 +204,9 @@ def _spread(stacked, grid, step_mm):
     sections, spacing = stacked
     size = max(1, int(round(SPREAD_WINDOW_MM / spacing)))
     levels = []
-    for y, z in sections:
-        z_avg = uniform_filter1d(z, size, mode="nearest")
+    # One filter call for all sections: each row is averaged on its own.
+    for (y, _), z_avg in zip(sections, uniform_filter1d(sections[:, 1], size, axis=1,
+                                                         mode="nearest")):
         # In the spread range (flange flank to field side) y rises along the profile.
         part = (y >= SPREAD_RANGE_MM[0] - 1.0) & (y <= SPREAD_RANGE_MM[1] + 1.0)
         levels.append(np.interp(grid[inside], np.maximum.accumulate(y[part]), z_avg[part],
