@@ -27,6 +27,7 @@ no restoring zero crossing at all, there is no curve.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -76,6 +77,7 @@ class _PiecewiseLinear:
         self.y = y_mm
         self.d = delta_r_mm
         self.slope = np.diff(delta_r_mm) / np.diff(y_mm)
+        self.half_slope = 0.5 * self.slope  # the t^2 coefficient of P in each cell
         self.P = np.concatenate(([0.0], np.cumsum(0.5 * (delta_r_mm[1:] + delta_r_mm[:-1])
                                                    * np.diff(y_mm))))
 
@@ -90,7 +92,7 @@ class _PiecewiseLinear:
     def potential(self, y):
         k = self._cell(y)
         t = y - self.y[k]
-        return self.P[k] + t * (self.d[k] + 0.5 * self.slope[k] * t)
+        return self.P[k] + t * (self.d[k] + self.half_slope[k] * t)
 
     def level_crossing(self, energy, cell):
         """y in grid cell ``cell`` where P equals ``energy`` (P monotone there)."""
@@ -99,7 +101,7 @@ class _PiecewiseLinear:
     def crossing_in(self, cell):
         """:meth:`level_crossing` in the cells ``cell`` as a function of the energy alone:
         an iteration that keeps its cells does what depends on them only once."""
-        a = 0.5 * self.slope[cell]
+        a = self.half_slope[cell]
         b = self.d[cell]
         p = self.P[cell]
         y0 = self.y[cell]
@@ -314,14 +316,27 @@ def _wavelength_integral(f, y_min, y_max):
     the integrand is then smooth enough for the Gauss-Chebyshev (midpoint-in-theta) rule.
     """
     n = QUADRATURE_NODES
-    theta = (np.arange(n) + 0.5) * np.pi / n
+    cos, sin = _midpoint_nodes(n)
     mid = 0.5 * (y_max + y_min)[:, None]
     half = 0.5 * (y_max - y_min)[:, None]
-    y = mid - half * np.cos(theta)
-    energy = 0.5 * (f.potential(y_min) + f.potential(y_max))[:, None]
+    y = mid - half * cos
+    # P at the nodes and at both turning points in one pass over the cells.
+    p = f.potential(np.concatenate((y.ravel(), y_min, y_max)))
+    at_nodes, at_min, at_max = p[:y.size].reshape(y.shape), *np.split(p[y.size:], 2)
+    energy = 0.5 * (at_min + at_max)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
-        integrand = half * np.sin(theta) / np.sqrt(np.maximum(energy - f.potential(y), 0.0))
+        integrand = half * sin / np.sqrt(np.maximum(energy - at_nodes, 0.0))
     return np.pi / n * np.sum(integrand, axis=1)
+
+
+@lru_cache(maxsize=None)
+def _midpoint_nodes(n):
+    """cos and sin of the ``n`` midpoint nodes ``theta = (k + 1/2) pi / n``."""
+    theta = (np.arange(n) + 0.5) * np.pi / n
+    nodes = np.cos(theta), np.sin(theta)
+    for array in nodes:
+        array.setflags(write=False)
+    return nodes
 
 
 def _regression(f, y_min, y_max):
