@@ -82,7 +82,7 @@ class _PiecewiseLinear:
                                                    * np.diff(y_mm))))
 
     def _cell(self, y):
-        return np.minimum(np.maximum(np.searchsorted(self.y, y, side="right") - 1, 0),
+        return np.minimum(np.maximum(self.y.searchsorted(y, side="right") - 1, 0),
                           self.y.size - 2)
 
     def delta_r(self, y):
@@ -124,7 +124,7 @@ class _PiecewiseLinear:
             else:
                 t2 = q / a
             t = np.where((t1 >= -1e-12) & (t1 <= h_tol), t1, t2)
-            return y0 + np.clip(t, 0.0, h)
+            return y0 + t.clip(0.0, h)
 
         return crossing
 
@@ -212,8 +212,8 @@ def _turning_points(f, yhat):
     e_max = min(right_env[-1], left_env[-1])
 
     def cells(energy):
-        j = np.searchsorted(right_env, energy, side="left")
-        k = np.searchsorted(left_env, energy, side="left")
+        j = right_env.searchsorted(energy, side="left")
+        k = left_env.searchsorted(energy, side="left")
         return bottom - k, bottom + j - 1
 
     def width(crossing, energy):

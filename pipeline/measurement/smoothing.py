@@ -376,7 +376,7 @@ def _strongest_breaks(tests, stretches):
         return [None] * len(stretches)
     a, b = np.array(stretches).T
     scores = np.where((first >= a[:, None]) & (last < b[:, None]), chi2, -np.inf)
-    k = np.argmax(scores, axis=1)  # the first of equals, in the order of the tests
+    k = scores.argmax(axis=1)  # the first of equals, in the order of the tests
     best = scores[np.arange(k.size), k]
     return [(value, g, w) if value > BREAK_THRESHOLD else None
             for value, g, w in zip(best.tolist(), gap[k].tolist(), m[k].tolist())]

@@ -68,11 +68,11 @@ def flange_back_y(y_mm, z_mm, level_mm=FLANGE_BACK_LEVEL_MM):
     gauge's random error shifts it by little and no extrapolation is needed. None where the
     section does not reach that level on the back side.
     """
-    order = np.argsort(y_mm)
+    order = y_mm.argsort()
     y = y_mm[order]
     z = z_mm[order] - np.interp(0.0, y, z_mm[order])
-    tip = int(np.argmax(z))
-    back = np.nonzero(z[:tip + 1] <= level_mm)[0]
+    tip = int(z.argmax())
+    back = (z[:tip + 1] <= level_mm).nonzero()[0]
     if back.size == 0 or back[-1] == tip:
         return None
     i = back[-1]
@@ -96,8 +96,8 @@ def arc_from_taperline(y_mm, z_mm):
     """Arc length of each point along the section from where its tread crosses y = 0, mm
     (negative towards the flange). Points in measuring order from the flange back."""
     t = curve_parameter(y_mm, z_mm)
-    tip = int(np.argmax(z_mm))
-    after = tip + int(np.argmax(y_mm[tip:] >= 0.0))  # first tread point at y >= 0
+    tip = int(z_mm.argmax())
+    after = tip + int((y_mm[tip:] >= 0.0).argmax())  # first tread point at y >= 0
     before = max(after - 1, tip)
     dy = y_mm[after] - y_mm[before]
     share = -y_mm[before] / dy if dy > 0 else 1.0
