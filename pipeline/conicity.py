@@ -254,7 +254,7 @@ def _turning_points(f, yhat):
             lo = np.where(too_wide, lo, energy)
             slowness = 1.0 / f.delta_r(both)
             newton = energy - error / (slowness[n:] - slowness[:n])
-            inside = np.isfinite(newton) & (newton > lo) & (newton < hi)
+            inside = (newton > lo) & (newton < hi)  # False for NaN and infinite steps too
             energy = np.where(inside, newton, 0.5 * (lo + hi))
         else:
             both, w = width(crossing, energy)
