@@ -49,6 +49,8 @@ DELTA_R_REACH_MM = 5.0
 Y_LIMIT_MM = 30.0
 
 PLACEMENTS = ("reference", "track")
+# The grid neighbours either side of a point, in grid steps.
+_NEIGHBOURS = np.array([-1.0, 0.0, 1.0])
 
 
 def parse_inclination(text):
@@ -189,17 +191,21 @@ def _gauge_point(rail, depth_mm):
 
 
 def _rail_grid(rail, h):
-    """The rail's search grid at spacing ``h``: y and single-precision z (inf where
-    undefined), kept on the rail, which every pair on that rail shares."""
+    """The rail's search grid at spacing ``h``, kept on the rail, which every pair on that
+    rail shares: y, single-precision z (inf where undefined), and each grid point's
+    neighbourhood ``y + h (-1, 0, 1)`` with the rail's z there (double precision), where
+    the refinement starts."""
     cache = rail.__dict__.setdefault("_search_grid", {})
     if h not in cache:
         v = rail.y_min_mm + h * np.arange(int((rail.y_max_mm - rail.y_min_mm) / h) + 1)
         # Single precision is plenty to find the grid minimum (the refinement is in double).
         z_rail = rail.spline(v).astype(np.float32)
         z_rail[np.isnan(z_rail)] = np.inf  # a NaN would win every argmin
-        v.setflags(write=False)
-        z_rail.setflags(write=False)
-        cache[h] = (v, z_rail)
+        near = v[:, None] + h * _NEIGHBOURS
+        grid = (v, z_rail, near, rail.spline(near))
+        for array in grid:
+            array.setflags(write=False)
+        cache[h] = grid
     return cache[h]
 
 
@@ -247,7 +253,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     m = max(1, int(np.ceil(spacing / SEARCH_STEP_MM - 1e-9)))
     h = spacing / m
 
-    v, z_rail = _rail_grid(rail, h)
+    v, z_rail, rail_near, z_rail_near = _rail_grid(rail, h)
     u_start = v[0] - offset_mm - shifts[-1]
     u = u_start + h * np.arange(v.size + (n_shift - 1) * m)
     z_wheel = wheel.spline(u).astype(np.float32)
@@ -261,8 +267,8 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     touching = np.isfinite(gap[rows, i]) & (i > 0) & (i < v.size - 1)
 
     ic = np.minimum(np.maximum(i, 1), v.size - 2)
-    near = v[ic][:, None] + h * np.array([-1.0, 0.0, 1.0])
-    g0, g1, g2 = (rail.spline(near) - wheel.spline(near - (shifts + offset_mm)[:, None])).T
+    near = rail_near[ic]
+    g0, g1, g2 = (z_rail_near[ic] - wheel.spline(near - (shifts + offset_mm)[:, None])).T
     lo, hi = v[ic - 1], v[ic + 1]
     rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
     # The steps are never NaN (where a spline is NaN, so is the curvature, and the step is
