@@ -56,7 +56,8 @@ def _pair(setup, config):
     table = contact_table(setup, step_mm=config.step_mm, y_max_mm=config.y_max_mm)
     curve = equivalent_conicity(table.y_mm, table.delta_r_mm, method=config.method,
                                 e_mm=setup.e_mm, r0_mm=setup.r0_mm)
-    values = {f"tan_gamma_e_{k}mm": float(curve.at(float(k))) for k in AMPLITUDES_MM}
+    at = curve.at(np.array(AMPLITUDES_MM, dtype=float))
+    values = {f"tan_gamma_e_{k}mm": float(v) for k, v in zip(AMPLITUDES_MM, at)}
     lam = np.interp(3.0, curve.yhat_mm, curve.wavelength_m, left=np.nan, right=np.nan) \
         if curve.yhat_mm.size else np.nan
     values["wavelength_3mm_m"] = float(lam)
