@@ -288,7 +288,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     nan = np.where(touching, 1.0, np.nan)
     wheel_y = uc * nan
     tan_gamma = -w[:, 1] * nan
-    moved = np.abs(np.diff(wheel_y))
+    moved = np.abs(wheel_y[1:] - wheel_y[:-1])
     jump = np.zeros(n_shift, dtype=bool)
     jump[1:] |= moved > JUMP_MM
     jump[:-1] |= moved > JUMP_MM

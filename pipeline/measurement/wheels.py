@@ -84,9 +84,9 @@ def taperline_z(y_mm, z_mm, half_width_mm=TAPERLINE_FIT_MM):
     points with ``|y| <= half_width_mm`` (the tread there is smooth). None where the section
     does not reach across y = 0 with at least 5 points there."""
     near = np.abs(y_mm) <= half_width_mm
-    if np.count_nonzero(near) < 5 or not y_mm[near].min() < 0.0 < y_mm[near].max():
-        return None
     y = y_mm[near]
+    if y.size < 5 or not y.min() < 0.0 < y.max():
+        return None
     basis = np.empty((y.size, 3))
     basis[:, 0], basis[:, 1], basis[:, 2] = 1.0, y, y * y
     return float(np.linalg.lstsq(basis, z_mm[near], rcond=None)[0][0])
