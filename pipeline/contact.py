@@ -273,7 +273,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
     # The steps are never NaN (where a spline is NaN, so is the curvature, and the step is
     # 0), and clipping to the neighbouring cells keeps an overflowed one finite.
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
         curvature = g0 - 2 * g1 + g2
         delta = np.where(curvature > 0, 0.5 * (g0 - g2) / curvature, 0.0)
         vc = np.minimum(np.maximum(v[ic] + delta * h, lo), hi)

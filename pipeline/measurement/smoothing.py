@@ -207,8 +207,8 @@ _WINDOW_TO_PENALTY = 4.0 ** -6
 # 0.163 * sqrt(40 s / H) (measured on white noise).
 _NOISE_AT_WINDOW = 0.163
 _THIRD_DIFFERENCE = np.array([-1.0, 3.0, -3.0, 1.0])
-# The third-difference penalty's terms: diagonal k of the normal equations, offset a, and
-# the product of the two coefficients.
+# The third-difference penalty's terms (diagonal k of the normal equations, offset a) and
+# the products of their two coefficients.
 _PENALTY_TERMS = [(k, a) for k in range(4) for a in range(4 - k)]
 _PENALTY_PRODUCTS = np.array([_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k]
                               for k, a in _PENALTY_TERMS])

@@ -184,7 +184,7 @@ class Profile:
 
         Each column holds the coefficients of its own spline (those of the derivatives as
         ``PPoly.derivative`` makes them, padded with leading zeros), so its values are that
-        spline's to the bit."""
+        spline's to the bit (the padded terms add +0, which can only turn a -0 into +0)."""
         spline = self.spline
         c = np.zeros(spline.c.shape + (3,))
         c[:, :, 0] = spline.c
