@@ -204,12 +204,13 @@ def _spread(stacked, grid, step_mm):
     sections, spacing = stacked
     size = max(1, int(round(SPREAD_WINDOW_MM / spacing)))
     levels = []
+    at = grid[inside]
     # One filter call for all sections: each row is averaged on its own.
     for (y, _), z_avg in zip(sections, uniform_filter1d(sections[:, 1], size, axis=1,
                                                          mode="nearest")):
         # In the spread range (flange flank to field side) y rises along the profile.
         part = (y >= SPREAD_RANGE_MM[0] - 1.0) & (y <= SPREAD_RANGE_MM[1] + 1.0)
-        levels.append(np.interp(grid[inside], np.maximum.accumulate(y[part]), z_avg[part],
+        levels.append(np.interp(at, np.maximum.accumulate(y[part]), z_avg[part],
                                 left=np.nan, right=np.nan))
     levels = np.array(levels)
     # Where a section does not reach, the spread is left at 0.
