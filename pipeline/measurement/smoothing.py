@@ -856,9 +856,10 @@ def prepare_points(y_mm, z_mm, method=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
     y, z = SMOOTHERS[method](y, z, error_mm)
     if method != "none":
         y, z = _densify(y, z)
-    running = np.maximum.accumulate(y)
-    keep = np.concatenate(([True], y[1:] > running[:-1]))
-    y, z = y[keep], z[keep]
+    if not (y[1:] > y[:-1]).all():  # a curve that never turns back in y keeps every point
+        running = np.maximum.accumulate(y)
+        keep = np.concatenate(([True], y[1:] > running[:-1]))
+        y, z = y[keep], z[keep]
     k = np.arange(int(np.ceil(y[0] / step_mm - 1e-9)), int(np.floor(y[-1] / step_mm + 1e-9)) + 1)
     grid = step_mm * k
     return grid, np.interp(grid, y, z)
@@ -870,8 +871,10 @@ def _densify(y, z, per_mm=DENSIFY_PER_MM):
     is nearly vertical (flange back, rail sides), linear interpolation between these
     points is exact to 1e-6 mm on an R13 arc."""
     t = curve_parameter(y, z)
-    keep = np.concatenate(([True], np.diff(t) > 1e-9))
-    t, y, z = t[keep], y[keep], z[keep]
+    apart = t[1:] - t[:-1] > 1e-9
+    if not apart.all():
+        keep = np.concatenate(([True], apart))
+        t, y, z = t[keep], y[keep], z[keep]
     if t.size < 4:
         return y, z
     curve = not_a_knot_spline(t, np.column_stack((y, z)))
