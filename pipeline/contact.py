@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from numpy.lib.stride_tricks import as_strided
 
 from .errors import InputError
 from .profiles import Profile
@@ -49,6 +49,8 @@ DELTA_R_REACH_MM = 5.0
 Y_LIMIT_MM = 30.0
 
 PLACEMENTS = ("reference", "track")
+# The grid neighbours either side of a point, in grid steps.
+_NEIGHBOURS = np.array([-1.0, 0.0, 1.0])
 
 
 def parse_inclination(text):
@@ -189,17 +191,21 @@ def _gauge_point(rail, depth_mm):
 
 
 def _rail_grid(rail, h):
-    """The rail's search grid at spacing ``h``: y and single-precision z (inf where
-    undefined), kept on the rail, which every pair on that rail shares."""
+    """The rail's search grid at spacing ``h``, kept on the rail, which every pair on that
+    rail shares: y, single-precision z (inf where undefined), and each grid point's
+    neighbourhood ``y + h (-1, 0, 1)`` with the rail's z there (double precision), where
+    the refinement starts."""
     cache = rail.__dict__.setdefault("_search_grid", {})
     if h not in cache:
         v = rail.y_min_mm + h * np.arange(int((rail.y_max_mm - rail.y_min_mm) / h) + 1)
         # Single precision is plenty to find the grid minimum (the refinement is in double).
         z_rail = rail.spline(v).astype(np.float32)
         z_rail[np.isnan(z_rail)] = np.inf  # a NaN would win every argmin
-        v.setflags(write=False)
-        z_rail.setflags(write=False)
-        cache[h] = (v, z_rail)
+        near = v[:, None] + h * _NEIGHBOURS
+        grid = (v, z_rail, near, rail.spline(near))
+        for array in grid:
+            array.setflags(write=False)
+        cache[h] = grid
     return cache[h]
 
 
@@ -247,41 +253,42 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     m = max(1, int(np.ceil(spacing / SEARCH_STEP_MM - 1e-9)))
     h = spacing / m
 
-    v, z_rail = _rail_grid(rail, h)
+    v, z_rail, rail_near, z_rail_near = _rail_grid(rail, h)
     u_start = v[0] - offset_mm - shifts[-1]
     u = u_start + h * np.arange(v.size + (n_shift - 1) * m)
     z_wheel = wheel.spline(u).astype(np.float32)
     z_wheel[np.isnan(z_wheel)] = -np.inf
-    windows = sliding_window_view(z_wheel, v.size)[::m][:n_shift][::-1]
+    # Row k is the wheel under the rail grid at shift k: z_wheel from (n_shift - 1 - k) m on.
+    windows = as_strided(z_wheel[(n_shift - 1) * m:], shape=(n_shift, v.size),
+                         strides=(-m * z_wheel.itemsize, z_wheel.itemsize), writeable=False)
     gap = z_rail - windows
     i = np.argmin(gap, axis=1)
     rows = np.arange(n_shift)
     touching = np.isfinite(gap[rows, i]) & (i > 0) & (i < v.size - 1)
 
-    ic = np.clip(i, 1, v.size - 2)
-    near = v[ic][:, None] + h * np.array([-1.0, 0.0, 1.0])
-    g0, g1, g2 = (rail.spline(near) - wheel.spline(near - (shifts + offset_mm)[:, None])).T
+    ic = np.minimum(np.maximum(i, 1), v.size - 2)
+    near = rail_near[ic]
+    g0, g1, g2 = (z_rail_near[ic] - wheel.spline(near - (shifts + offset_mm)[:, None])).T
+    lo, hi = v[ic - 1], v[ic + 1]
+    rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
+    # The steps are never NaN (where a spline is NaN, so is the curvature, and the step is
+    # 0), and clipping to the neighbouring cells keeps an overflowed one finite.
     with np.errstate(invalid="ignore", divide="ignore"):
         curvature = g0 - 2 * g1 + g2
         delta = np.where(curvature > 0, 0.5 * (g0 - g2) / curvature, 0.0)
-    lo, hi = v[ic - 1], v[ic + 1]
-    vc = np.clip(v[ic] + np.nan_to_num(delta) * h, lo, hi)
-    d_rail, dd_rail = rail.spline_slope, rail.spline_curvature
-    d_wheel, dd_wheel = wheel.spline_slope, wheel.spline_curvature
-    for _ in range(2):
-        uc = vc - shifts - offset_mm
-        slope = d_rail(vc) - d_wheel(uc)
-        bend = dd_rail(vc) - dd_wheel(uc)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.where(bend > 0, slope / bend, 0.0)
-        vc = np.clip(vc - np.nan_to_num(step), lo, hi)
+        vc = np.minimum(np.maximum(v[ic] + delta * h, lo), hi)
+        for _ in range(2):
+            r, w = rail_at(vc), wheel_at(vc - shifts - offset_mm)
+            bend = r[:, 2] - w[:, 2]
+            step = np.where(bend > 0, (r[:, 1] - w[:, 1]) / bend, 0.0)
+            vc = np.minimum(np.maximum(vc - step, lo), hi)
 
     uc = vc - shifts - offset_mm
-    z_contact_wheel = wheel.spline(uc)
+    w = wheel_at(uc)
     nan = np.where(touching, 1.0, np.nan)
     wheel_y = uc * nan
-    tan_gamma = -d_wheel(uc) * nan
-    moved = np.abs(np.diff(wheel_y))
+    tan_gamma = -w[:, 1] * nan
+    moved = np.abs(wheel_y[1:] - wheel_y[:-1])
     jump = np.zeros(n_shift, dtype=bool)
     jump[1:] |= moved > JUMP_MM
     jump[:-1] |= moved > JUMP_MM
@@ -289,7 +296,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
         wheel_y_mm=wheel_y,
         rail_y_mm=vc * nan,
         z_mm=rail.spline(vc) * nan,
-        rolling_radius_mm=(nominal_radius_mm + z_contact_wheel) * nan,
+        rolling_radius_mm=(nominal_radius_mm + w[:, 0]) * nan,
         tan_gamma_a=tan_gamma,
         flange=tan_gamma >= FLANGE_TAN_GAMMA,
         jump=jump,

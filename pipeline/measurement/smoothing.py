@@ -143,9 +143,11 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_smoothing_spline
-from scipy.linalg import solveh_banded
+from scipy.interpolate import make_smoothing_spline
+from scipy.linalg.lapack import dpbsv
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+from ..profiles.base import not_a_knot_spline
 
 #: Spacing of the resampled profile, mm.
 RESAMPLE_STEP_MM = 0.05
@@ -205,6 +207,11 @@ _WINDOW_TO_PENALTY = 4.0 ** -6
 # 0.163 * sqrt(40 s / H) (measured on white noise).
 _NOISE_AT_WINDOW = 0.163
 _THIRD_DIFFERENCE = np.array([-1.0, 3.0, -3.0, 1.0])
+# The third-difference penalty's terms (diagonal k of the normal equations, offset a) and
+# the products of their two coefficients.
+_PENALTY_TERMS = [(k, a) for k in range(4) for a in range(4 - k)]
+_PENALTY_PRODUCTS = np.array([_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k]
+                              for k, a in _PENALTY_TERMS])
 # Quadratic extrapolations of three points either side to the middle of a gap: value and
 # slope (per point) from the left minus those from the right.
 _JOIN_VALUE = np.array([3 / 8, -5 / 4, 15 / 8, -15 / 8, 5 / 4, -3 / 8])
@@ -217,7 +224,8 @@ KINK, CURVATURE_JUMP = 0, 1
 
 def curve_parameter(y_mm, z_mm):
     """Cumulative chord length along the points, mm."""
-    return np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(y_mm), np.diff(z_mm)))))
+    y, z = np.asarray(y_mm), np.asarray(z_mm)
+    return np.concatenate(([0.0], np.cumsum(np.hypot(y[1:] - y[:-1], z[1:] - z[:-1]))))
 
 
 def point_spacing(y_mm, z_mm, span=10):
@@ -229,7 +237,21 @@ def point_spacing(y_mm, z_mm, span=10):
     n = np.size(y_mm)
     span = max(1, min(span, (n - 1) // 4))
     chord = np.hypot(y_mm[span:] - y_mm[:-span], z_mm[span:] - z_mm[:-span])
-    return float(np.median(chord) / span)
+    return float(_median(chord) / span)
+
+
+def _median(values):
+    """:func:`numpy.median` of a 1-D float array without its general machinery, which costs
+    more than the partition: the same partition, the mean of the middle one or two values,
+    NaN if there is none or any value is NaN."""
+    n = values.size
+    k = n // 2
+    if n == 0:
+        return np.nan
+    part = np.partition(values, [k, n - 1] if n % 2 else [k - 1, k, n - 1])
+    if np.isnan(part[-1]):
+        return np.nan
+    return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
 
 
 def penalty(window_mm, spacing_mm):
@@ -262,26 +284,39 @@ def whittaker(data, lam, joins=(), join_kinds=(), weights=None, slope=None):
     ab[band] = 1.0 if weights is None else weights
     if weights is not None:
         data = data * weights
-    for k in range(4):
-        for a in range(4 - k):
-            ab[band - k, a + k:a + k + n - 3] += lam * (_THIRD_DIFFERENCE[a] * _THIRD_DIFFERENCE[a + k])
+    for (k, a), term in zip(_PENALTY_TERMS, _PENALTY_PRODUCTS[:, None] * lam):
+        ab[band - k, a + k:a + k + n - 3] += term
     if slope is not None:
         ab[band, :-1] += slope
         ab[band, 1:] += slope
         ab[band - 1, 1:] -= slope
-    weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
-    rows, columns, values = [], [], []
-    for b, kind in zip(joins, join_kinds):
-        start = b - 2
-        if start < 0 or start + 6 > n:
-            continue
-        for row in (_JOIN_VALUE, _JOIN_SLOPE) if kind == CURVATURE_JUMP else (_JOIN_VALUE,):
-            rows.append(band - _JOIN_J + _JOIN_I)
-            columns.append(start + _JOIN_J)
-            values.append(((weight * row)[:, None] * row[None, :])[_JOIN_I, _JOIN_J])
-    if rows:  # in join order, as the constraints were added one by one
-        np.add.at(ab, (np.concatenate(rows), np.concatenate(columns)), np.concatenate(values))
-    return solveh_banded(ab, data.T, check_finite=False).T
+    if len(joins):
+        weight = _JOIN_WEIGHT * max(1.0, float(lam.max()))
+        value, tangent = (((weight * row)[:, None] * row[None, :])[_JOIN_I, _JOIN_J]
+                          for row in (_JOIN_VALUE, _JOIN_SLOPE))
+        columns, values = [], []
+        for b, kind in zip(joins, join_kinds):
+            start = b - 2
+            if start < 0 or start + 6 > n:
+                continue
+            for block in (value, tangent) if kind == CURVATURE_JUMP else (value,):
+                columns.append(start + _JOIN_J)
+                values.append(block)
+        if columns:  # in join order, as the constraints were added one by one
+            np.add.at(ab, (np.tile(band - _JOIN_J + _JOIN_I, len(columns)),
+                           np.concatenate(columns)), np.concatenate(values))
+    return _solve_banded_spd(ab, data.T).T
+
+
+def _solve_banded_spd(ab, b):
+    """:func:`scipy.linalg.solveh_banded` (upper form) without its input checks, which cost
+    as much as the solve on the short systems here: the same LAPACK ``pbsv``."""
+    _, x, info = dpbsv(ab, b)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{info}th leading minor not positive definite")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal pbsv")
+    return x
 
 
 # ----------------------------------------------------------------------------------------
@@ -302,11 +337,15 @@ def _break_kernels(m):
 
 
 def _break_tests(data, normal, sigma, spacing):
-    """The junction tests: half-windows m (points) and chi2[s, g] of the test of half-window
-    m[s] at every gap g (0 where that window does not fit)."""
+    """The significant junction tests: chi2 of every test above :data:`BREAK_THRESHOLD` (or
+    NaN), its gap, half-window m (points) and window (points ``gap-m+1 .. gap+m``), in
+    order of half-window and then gap.
+
+    Only these can be a stretch's strongest significant test, and the stretches are searched
+    many times: a few hundred entries are quicker to search than every test."""
     n = data.shape[1]
     nb = 0.5 * (normal[:, :-1] + normal[:, 1:])
-    ms, rows = [], []
+    values, gaps, ms = [], [], []
     for h in BREAK_SCALES_MM:
         m = int(round(h / spacing))
         if m < 3 or 2 * m > n:
@@ -317,24 +356,30 @@ def _break_tests(data, normal, sigma, spacing):
             cy = np.convolve(data[0], kernel, mode="valid")
             cz = np.convolve(data[1], kernel, mode="valid")
             chi2[g0:g1 + 1] += (nb[0, g0:g1 + 1] * cy + nb[1, g0:g1 + 1] * cz) ** 2
-        ms.append(m)
-        rows.append(chi2 / sigma**2)
-    return np.array(ms, dtype=int), np.array(rows).reshape(len(rows), n - 1)
+        chi2 /= sigma**2
+        hits = np.flatnonzero(~(chi2 <= BREAK_THRESHOLD))
+        values.append(chi2[hits])
+        gaps.append(hits)
+        ms.append(np.full(hits.size, m))
+    if not values:
+        return np.zeros(0), *np.zeros((4, 0), dtype=int)
+    gaps, ms = np.concatenate(gaps), np.concatenate(ms)
+    return np.concatenate(values), gaps, ms, gaps - ms + 1, gaps + ms
 
 
-def _strongest_break(tests, a, b):
-    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1
-    (the smallest half-window and then the first gap among equals), or None."""
-    ms, chi2 = tests
-    gaps = np.arange(a, min(b, chi2.shape[1]))
-    if ms.size == 0 or gaps.size == 0:
-        return None
-    fits = (gaps >= (a + ms - 1)[:, None]) & (gaps <= (b - 1 - ms)[:, None])
-    scores = np.where(fits, chi2[:, gaps], -np.inf)
-    s, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
-    if not scores[s, i] > BREAK_THRESHOLD:
-        return None
-    return scores[s, i], int(gaps[i]), int(ms[s])
+def _strongest_breaks(tests, stretches):
+    """``(chi2, gap, m)`` of the strongest significant test whose window lies in a .. b-1,
+    for each stretch ``(a, b)`` (the smallest half-window and then the first gap among
+    equals), or None."""
+    chi2, gap, m, first, last = tests
+    if chi2.size == 0:
+        return [None] * len(stretches)
+    a, b = np.array(stretches).T
+    scores = np.where((first >= a[:, None]) & (last < b[:, None]), chi2, -np.inf)
+    k = scores.argmax(axis=1)  # the first of equals, in the order of the tests
+    best = scores[np.arange(k.size), k]
+    return [(value, g, w) if value > BREAK_THRESHOLD else None
+            for value, g, w in zip(best.tolist(), gap[k].tolist(), m[k].tolist())]
 
 
 @lru_cache(maxsize=256)
@@ -363,14 +408,15 @@ def _place_break(data, normal, gap, m, reach, a, b):
     if hi - lo + 1 < 8 or last < first:
         return gap, CURVATURE_JUMP
     q0, design = _placement_regressors(lo - gap, hi - gap, m, first - gap, last - gap)
-    nb = normal[:, gap] + normal[:, gap + 1]
-    nb = nb / np.hypot(nb[0], nb[1])
-    w = nb[0] * (data[0, lo:hi + 1] - data[0, gap]) + nb[1] * (data[1, lo:hi + 1] - data[1, gap])
+    ny, nz = normal[0, gap] + normal[0, gap + 1], normal[1, gap] + normal[1, gap + 1]
+    length = np.hypot(ny, nz)
+    w = ((ny / length) * (data[0, lo:hi + 1] - data[0, gap])
+         + (nz / length) * (data[1, lo:hi + 1] - data[1, gap]))
     w = w - q0 @ (q0.T @ w)
     best = (-1.0, gap, CURVATURE_JUMP)
     for kind, reg, norm in design:
         gain = (reg @ w) ** 2 / norm
-        i = int(np.argmax(gain))
+        i = int(gain.argmax())
         if gain[i] > best[0]:
             best = (gain[i], first + i, kind)
     return best[1], best[2]
@@ -388,8 +434,7 @@ def find_breaks(data, normal, sigma, spacing):
     todo = [(0, n)]
     while todo:
         found = []
-        for a, b in todo:
-            hit = _strongest_break(tests, a, b)
+        for (a, b), hit in zip(todo, _strongest_breaks(tests, todo)):
             if hit is None:
                 continue
             _, gap, m = hit
@@ -429,14 +474,15 @@ def detect_grid(values, tolerance_mm=GRID_TOLERANCE_MM, max_divisor=8):
     d = d[d > tolerance_mm]
     if d.size < 10:
         return 0.0
-    smallest = float(d.min())
-    head = d[:32]  # most candidates fail on the first differences already
-    for m in range(1, max_divisor + 1):
-        g = smallest / m
-        if g < 10 * tolerance_mm:
-            break
-        if (np.all(np.abs(head - g * np.round(head / g)) <= tolerance_mm)
-                and np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm)):
+    candidates = float(d.min()) / np.arange(1, max_divisor + 1)
+    candidates = candidates[candidates >= 10 * tolerance_mm]
+    # Most candidates fail on the first differences already: those are tested for all
+    # candidates at once, all differences only for the candidates that pass.
+    head = d[None, :32]
+    step = candidates[:, None]
+    passing = np.all(np.abs(head - step * np.round(head / step)) <= tolerance_mm, axis=1)
+    for g in candidates[passing].tolist():
+        if np.all(np.abs(d - g * np.round(d / g)) <= tolerance_mm):
             # Equal steps and no repeated value: a sampling step (points exported at a
             # fixed y spacing), not a grid the values were snapped to.
             if d.size == v.size - 1 and np.unique(np.round(d / g)).size == 1:
@@ -615,6 +661,20 @@ def _piece_max(values, edges, reach):
     return maximum_filter1d(spread_out, 2 * reach + 1)[at]
 
 
+def _piece_mean(values, edges, size):
+    """Running mean of ``size`` points (:func:`scipy.ndimage.uniform_filter1d`, mode
+    ``reflect``) of each piece ``edges[k] .. edges[k+1]-1`` on its own.
+
+    The penalty amplifies rounding, so each piece keeps the running sum it has filtered
+    alone: the pieces are the rows of one array, each starting the row and followed by its
+    reflection as the filter extends a line, so that one call filters them all."""
+    length = np.diff(edges)[:, None]
+    j = np.arange(length.max() + size // 2)
+    period = j % (2 * length)
+    rows = values[edges[:-1, None] + np.where(period < length, period, 2 * length - 1 - period)]
+    return uniform_filter1d(rows, size, axis=1)[j < length]
+
+
 def _resolved_on_grid(kappa, edges, data, normal, resolution, sigma):
     """Per point: whether the curvature of its piece shows on a digitising grid.
 
@@ -707,9 +767,7 @@ def smooth_adaptive(y_mm, z_mm, error_mm=DEFAULT_ERROR_MM, details=False):
     with np.errstate(divide="ignore"):
         h_arc = (tolerance / (ARC_BIAS_COEFFICIENT * kmax**3)) ** 0.25
     log_h = np.log(np.clip(np.minimum(h_noise, h_arc), WINDOW_MIN_MM, None))
-    # Piece by piece: the penalty amplifies rounding, so the running mean is kept as it was.
-    h = np.exp(np.concatenate([uniform_filter1d(log_h[a:b], 2 * smooth + 1)
-                               for a, b in zip(edges[:-1], edges[1:])]))
+    h = np.exp(_piece_mean(log_h, edges, 2 * smooth + 1))
     lam = np.where(cut, 0.0, penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s))
 
     grid = [detect_grid(row) for row in data]
@@ -798,9 +856,10 @@ def prepare_points(y_mm, z_mm, method=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
     y, z = SMOOTHERS[method](y, z, error_mm)
     if method != "none":
         y, z = _densify(y, z)
-    running = np.maximum.accumulate(y)
-    keep = np.concatenate(([True], y[1:] > running[:-1]))
-    y, z = y[keep], z[keep]
+    if not (y[1:] > y[:-1]).all():  # a curve that never turns back in y keeps every point
+        running = np.maximum.accumulate(y)
+        keep = np.concatenate(([True], y[1:] > running[:-1]))
+        y, z = y[keep], z[keep]
     k = np.arange(int(np.ceil(y[0] / step_mm - 1e-9)), int(np.floor(y[-1] / step_mm + 1e-9)) + 1)
     grid = step_mm * k
     return grid, np.interp(grid, y, z)
@@ -812,10 +871,12 @@ def _densify(y, z, per_mm=DENSIFY_PER_MM):
     is nearly vertical (flange back, rail sides), linear interpolation between these
     points is exact to 1e-6 mm on an R13 arc."""
     t = curve_parameter(y, z)
-    keep = np.concatenate(([True], np.diff(t) > 1e-9))
-    t, y, z = t[keep], y[keep], z[keep]
+    apart = t[1:] - t[:-1] > 1e-9
+    if not apart.all():
+        keep = np.concatenate(([True], apart))
+        t, y, z = t[keep], y[keep], z[keep]
     if t.size < 4:
         return y, z
-    curve = CubicSpline(t, np.vstack((y, z)), axis=1)
+    curve = not_a_knot_spline(t, np.column_stack((y, z)))
     fine = np.linspace(0.0, t[-1], int(np.ceil(t[-1] * per_mm)) + 1)
-    return curve(fine)
+    return curve(fine).T

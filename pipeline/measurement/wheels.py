@@ -68,11 +68,11 @@ def flange_back_y(y_mm, z_mm, level_mm=FLANGE_BACK_LEVEL_MM):
     gauge's random error shifts it by little and no extrapolation is needed. None where the
     section does not reach that level on the back side.
     """
-    order = np.argsort(y_mm)
+    order = y_mm.argsort()
     y = y_mm[order]
     z = z_mm[order] - np.interp(0.0, y, z_mm[order])
-    tip = int(np.argmax(z))
-    back = np.nonzero(z[:tip + 1] <= level_mm)[0]
+    tip = int(z.argmax())
+    back = (z[:tip + 1] <= level_mm).nonzero()[0]
     if back.size == 0 or back[-1] == tip:
         return None
     i = back[-1]
@@ -84,10 +84,11 @@ def taperline_z(y_mm, z_mm, half_width_mm=TAPERLINE_FIT_MM):
     points with ``|y| <= half_width_mm`` (the tread there is smooth). None where the section
     does not reach across y = 0 with at least 5 points there."""
     near = np.abs(y_mm) <= half_width_mm
-    if np.count_nonzero(near) < 5 or not y_mm[near].min() < 0.0 < y_mm[near].max():
-        return None
     y = y_mm[near]
-    basis = np.column_stack((np.ones(y.size), y, y * y))
+    if y.size < 5 or not y.min() < 0.0 < y.max():
+        return None
+    basis = np.empty((y.size, 3))
+    basis[:, 0], basis[:, 1], basis[:, 2] = 1.0, y, y * y
     return float(np.linalg.lstsq(basis, z_mm[near], rcond=None)[0][0])
 
 
@@ -95,8 +96,8 @@ def arc_from_taperline(y_mm, z_mm):
     """Arc length of each point along the section from where its tread crosses y = 0, mm
     (negative towards the flange). Points in measuring order from the flange back."""
     t = curve_parameter(y_mm, z_mm)
-    tip = int(np.argmax(z_mm))
-    after = tip + int(np.argmax(y_mm[tip:] >= 0.0))  # first tread point at y >= 0
+    tip = int(z_mm.argmax())
+    after = tip + int((y_mm[tip:] >= 0.0).argmax())  # first tread point at y >= 0
     before = max(after - 1, tip)
     dy = y_mm[after] - y_mm[before]
     share = -y_mm[before] / dy if dy > 0 else 1.0
@@ -203,11 +204,13 @@ def _spread(stacked, grid, step_mm):
     sections, spacing = stacked
     size = max(1, int(round(SPREAD_WINDOW_MM / spacing)))
     levels = []
-    for y, z in sections:
-        z_avg = uniform_filter1d(z, size, mode="nearest")
+    at = grid[inside]
+    # One filter call for all sections: each row is averaged on its own.
+    for (y, _), z_avg in zip(sections, uniform_filter1d(sections[:, 1], size, axis=1,
+                                                         mode="nearest")):
         # In the spread range (flange flank to field side) y rises along the profile.
         part = (y >= SPREAD_RANGE_MM[0] - 1.0) & (y <= SPREAD_RANGE_MM[1] + 1.0)
-        levels.append(np.interp(grid[inside], np.maximum.accumulate(y[part]), z_avg[part],
+        levels.append(np.interp(at, np.maximum.accumulate(y[part]), z_avg[part],
                                 left=np.nan, right=np.nan))
     levels = np.array(levels)
     # Where a section does not reach, the spread is left at 0.
