@@ -19,7 +19,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -101,6 +100,8 @@ def _timestamps(values):
     try:
         return np.asarray(values, dtype="datetime64[us]")
     except (TypeError, ValueError):
+        import pandas as pd  # only for text; workers then start without pandas
+
         return pd.to_datetime(pd.Series(values, dtype=object)).astype("datetime64[us]")
 
 

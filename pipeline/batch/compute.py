@@ -1,18 +1,19 @@
-"""The work of one task: a chunk of units of one partition, computed and staged as Parquet.
+"""The work of one task: a chunk of units of one partition, computed and staged as Parquet;
+and the run's manifest row.
 
 A task takes its units' points from the indexing tasks' points files, computes every pair
-for every load case, and writes one file per table into the run's staging folder. It returns only counts, checksums and
-rejects, so the driver never holds the results.
+for every load case, and writes one file per table into the run's staging folder. It
+returns only counts, checksums and rejects, so the driver never holds the results.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
+from datetime import datetime
 from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 
 from ..conicity import equivalent_conicity
@@ -22,7 +23,7 @@ from ..measurement import load_profile, measured_profile
 from ..measurement.rails import rail_geometry
 from ..measurement.wheels import average_sections
 from ..profiles.wear import wear_parameters
-from .inputs import record_points
+from .inputs import FILES_SCHEMA, read_table, record_points
 from .store import OutputStore
 from .units import with_records
 
@@ -42,8 +43,13 @@ def _wall_clock(measured):
     dropped, not applied), so that its day is the day the unit was grouped by."""
     if not measured:
         return None
-    stamp = pd.Timestamp(measured)
-    return np.datetime64(stamp.tz_localize(None) if stamp.tzinfo else stamp, "us")
+    try:
+        stamp = datetime.fromisoformat(measured)
+    except ValueError:  # not ISO 8601: pandas reads more spellings
+        import pandas as pd
+
+        stamp = pd.Timestamp(measured).to_pydatetime()
+    return np.datetime64(stamp.replace(tzinfo=None), "us")
 
 
 def _setup(config, load_case, wheel_right, wheel_left, rail_right, rail_left, d_right, d_left):
@@ -286,3 +292,23 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
                         table, curve)
             pairs += 1
     return pairs
+
+
+def manifest_task(out_dir, run_id, row, indexed, processed_files):
+    """Stage the run's row of ``runs``: its lists of inputs and of processed units come from
+    the index tables and the groups' lists in the scratch folder, so the driver never
+    holds them."""
+    files = pa.concat_tables([read_table(f) for f, _, _ in indexed]
+                             or [FILES_SCHEMA.empty_table()])
+    processed = pa.concat_tables([read_table(f) for f in processed_files]
+                                 or [pa.table({"checksum": pa.array([], pa.string())})])
+    OutputStore(out_dir).stage_run(run_id, {
+        **row, "input_paths": _one_list(files.column("path")),
+        "input_checksums": _one_list(files.column("checksum")),
+        "processed_checksums": _one_list(processed.column("checksum"))})
+
+
+def _one_list(column):
+    """A whole Arrow column as the one list value of a row (no Python object per entry)."""
+    values = column.combine_chunks()
+    return pa.ListArray.from_arrays(pa.array([0, len(values)], pa.int32()), values)

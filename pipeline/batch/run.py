@@ -40,9 +40,9 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .. import __version__
-from .compute import fleet_task, survey_task
-from .inputs import (FILES_SCHEMA, SHARDS, index_into, list_inputs, read_reject_key,
-                     read_shards, read_table)
+from .compute import fleet_task, manifest_task, survey_task
+from .inputs import (SHARDS, index_into, list_inputs, read_reject_key, read_shards,
+                     read_table)
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_task_records, unit_files, wheelset_units
@@ -173,12 +173,6 @@ class _Progress:
         self.stream.write(f"\r{self.label:<9} [{'#' * int(30 * share):<30}] {100 * share:5.1f}% "
                           f"{self.done}/{self.total}{end}")
         self.stream.flush()
-
-
-def _one_list(column):
-    """A whole Arrow column as the one list value of a row (no Python object per entry)."""
-    values = column.combine_chunks()
-    return pa.ListArray.from_arrays(pa.array([0, len(values)], pa.int32()), values)
 
 
 #: Datasets whose rows belong to units, per job.
@@ -403,19 +397,6 @@ def _write_ipc(path, table):
         writer.write_table(table)
 
 
-def stage_manifest(out_dir, run_id, row, indexed, processed_files):
-    """Stage the run's row of ``runs`` (a task: its lists of inputs and of processed units
-    come from the scratch folder, so the driver never holds them)."""
-    files = pa.concat_tables([read_table(f) for f, _, _ in indexed]
-                             or [FILES_SCHEMA.empty_table()])
-    processed = pa.concat_tables([read_table(f) for f in processed_files]
-                                 or [pa.table({"checksum": pa.array([], pa.string())})])
-    OutputStore(out_dir).stage_run(run_id, {
-        **row, "input_paths": _one_list(files.column("path")),
-        "input_checksums": _one_list(files.column("checksum")),
-        "processed_checksums": _one_list(processed.column("checksum"))})
-
-
 def _run(config, out_dir, scheduler, workers, progress):
     start = time.perf_counter()
     started_at = datetime.now(timezone.utc).replace(tzinfo=None)
@@ -449,7 +430,7 @@ def _run(config, out_dir, scheduler, workers, progress):
         "superseded_checksums": sorted(staged.superseded),
     }
     try:
-        workers.compute([dask.delayed(stage_manifest)(str(store.root), run_id, row,
+        workers.compute([dask.delayed(manifest_task)(str(store.root), run_id, row,
                                                       staged.indexed, staged.processed_files)])
     except BaseException:
         store.discard(run_id)

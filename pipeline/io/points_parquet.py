@@ -12,7 +12,6 @@ from __future__ import annotations
 from datetime import datetime
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -134,6 +133,8 @@ def profile_metadata(values, source):
 
 def _absent(value):
     """None, NaN, NaT and blank text stand for a missing value."""
+    import pandas as pd  # loaded by the table's to_pandas already; not by other readers
+
     if isinstance(value, str):
         return not value.strip()
     return value is None or (np.ndim(value) == 0 and bool(pd.isna(value)))
