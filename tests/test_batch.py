@@ -460,11 +460,13 @@ def test_groups_of_shards_give_the_same_tables(fleet, tmp_path, monkeypatch):
     assert len(manifest["input_paths"]) == summary.inputs
 
 
-def test_shard_groups_hold_at_most_the_limit_unless_one_shard_is_larger():
+def test_shard_groups_are_even_and_hold_about_the_limit():
     from pipeline.batch.run import _shard_groups
 
     assert _shard_groups([5, 0, 3, 9, 2, 0], 8) == [(0, 3), (3, 4), (4, 6)]
     assert _shard_groups([0, 0], 8) == []
+    assert _shard_groups([1] * 100, 30) == [(0, 25), (25, 50), (50, 75), (75, 100)]
+    assert _shard_groups([0, 40, 0, 0, 1], 30) == [(0, 2), (2, 5)]
 
 
 def test_inputs_are_listed_once_in_a_stable_order(tmp_path):

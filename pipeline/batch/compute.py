@@ -8,6 +8,7 @@ returns only counts, checksums and rejects, so the driver never holds the result
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from datetime import datetime
 from functools import lru_cache
@@ -30,6 +31,11 @@ from .units import with_records
 AMPLITUDES_MM = (1, 2, 3, 4, 5, 6)
 #: Spacing of the stored averaged wheel profiles, mm.
 PROFILE_STORE_STEP_MM = 0.2
+
+
+def warm_up():
+    """A worker's first task: unpickling it imports this module and all a task needs."""
+    return os.getpid()
 
 
 @lru_cache(maxsize=64)

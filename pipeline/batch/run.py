@@ -40,7 +40,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .. import __version__
-from .compute import fleet_task, manifest_task, survey_task
+from .compute import fleet_task, manifest_task, survey_task, warm_up
 from .inputs import (SHARDS, index_into, list_inputs, read_reject_key, read_shards,
                      read_table)
 from .sections import write_sections
@@ -102,7 +102,7 @@ class _Workers:
             # Start the workers now: they import the package while the driver recovers the
             # output folder and lists the inputs.
             for _ in range(self.count):
-                self._pool.submit(os.getpid)
+                self._pool.submit(warm_up)
         return self
 
     def __exit__(self, *exc):
@@ -130,14 +130,17 @@ class _Workers:
                 for future in as_completed(futures):
                     each(future.result())
             return self._client.gather(futures)
+        # One task at a time per worker: dask's default batches of six leave one worker
+        # idle at the end while the other works off its batch.
+        options = {"scheduler": "processes", "pool": self._pool, "chunksize": 1}
         if each is None:
-            return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+            return list(dask.compute(*tasks, **options))
         from dask.callbacks import Callback
 
         # Callbacks are global: one sees the tasks of concurrent computes too, hence the keys.
         wanted = {t.key for t in tasks}
         with Callback(posttask=lambda key, result, *_: key in wanted and each(result)):
-            return list(dask.compute(*tasks, scheduler="processes", pool=self._pool))
+            return list(dask.compute(*tasks, **options))
 
 
 class _Progress:
@@ -242,17 +245,21 @@ def run_job(config, out_dir, scheduler=None, progress=False):
 
 
 def _shard_groups(counts, limit):
-    """Consecutive shard ranges ``(first, stop)`` of at most ``limit`` records each (a
-    larger shard alone); empty shards are left out."""
-    groups, first, held = [], 0, 0
-    for shard, n in enumerate(counts):
-        if held and held + n > limit:
-            groups.append((first, shard))
-            first, held = shard, 0
-        held += n
-    if held:
-        groups.append((first, len(counts)))
-    return groups
+    """Consecutive shard ranges ``(first, stop)`` that divide the records evenly into groups
+    of about ``limit`` at most (a group is one shard at least); empty groups are left out.
+
+    Even groups matter: groups in flight share the workers and finish together, so a small
+    last group would be computed alone at the end.
+    """
+    total = int(np.sum(counts))
+    if total == 0:
+        return []
+    groups = -(-total // limit)
+    cumulative = np.cumsum(counts)
+    bounds = [0] + [int(np.searchsorted(cumulative, total * k / groups)) + 1
+                    for k in range(1, groups)] + [len(counts)]
+    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:])
+            if b > a and cumulative[b - 1] > (cumulative[a - 1] if a else 0)]
 
 
 def _new(done, checksums):
@@ -308,9 +315,8 @@ def _stage(config, store, run_id, done, workers, progress):
     def each(result):
         progress.advance(result["profiles"])
 
-    # The driver groups the next group while the workers compute: a group's tasks join the
-    # pool's queue behind the running group's, so no worker waits at a group's end. Two
-    # groups at most are in flight.
+    # The driver groups the next group while the workers compute the last two: no worker
+    # waits for the driver.
     pending, tasks = [], 0  # (future, group) of the groups being computed, oldest first
     with ThreadPoolExecutor(max_workers=2) as computing:
         limit = max(RECORDS_PER_GROUP, RECORDS_PER_WORKER * workers.count)
