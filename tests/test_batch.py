@@ -17,11 +17,12 @@ from pipeline.errors import InputError
 
 from archives import config, fleet_archive, line_archive
 
-TABLES = ("summary", "conicity", "delta_r", "profiles", "rejects")
+TABLES = ("summary", "conicity", "delta_r", "profiles", "rejects", "inputs")
 SORT = {"summary": ["unit_checksum", "load_case"],
         "conicity": ["unit_checksum", "load_case", "yhat_mm"],
         "delta_r": ["unit_checksum", "load_case", "y_mm"],
         "profiles": ["unit_checksum", "side", "y_mm"], "rejects": ["checksum"],
+        "inputs": ["path"],
         "sections": ["line", "section", "reference_wheelset", "load_case"]}
 
 
@@ -63,6 +64,13 @@ def test_fleet_rows(fleet):
     assert spread.max() - spread.min() > 0.01
     # Partitions: fleet and month folders.
     assert (out / "summary" / "fleet=F" / "month=2026-04").is_dir()
+    # The manifest's file list: every input once, with its checksum and what it gave.
+    inputs = t["inputs"]
+    assert len(inputs) == first.inputs == inputs["path"].nunique()
+    assert inputs["checksum"].str.fullmatch("[0-9a-f]{64}").all()
+    broken = inputs[inputs["reject"].notna()]
+    assert len(broken) == 1 and broken["reject"].str.contains("NaN").all()
+    assert (broken["profiles"] == 0).all() and (inputs["profiles"].sum() == 48)
 
 
 def test_rerun_changes_nothing(fleet):
@@ -457,7 +465,6 @@ def test_groups_of_shards_give_the_same_tables(fleet, tmp_path, monkeypatch):
         pd.testing.assert_frame_equal(got[name], expected[name])
     manifest = OutputStore(tmp_path / "grouped").runs().iloc[0]
     assert len(manifest["processed_checksums"]) == 6
-    assert len(manifest["input_paths"]) == summary.inputs
 
 
 def test_shard_groups_are_even_and_hold_about_the_limit():

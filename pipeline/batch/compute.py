@@ -24,7 +24,7 @@ from ..measurement import load_profile, measured_profile
 from ..measurement.rails import rail_geometry
 from ..measurement.wheels import average_sections
 from ..profiles.wear import wear_parameters
-from .inputs import FILES_SCHEMA, read_table, record_points
+from .inputs import read_table, record_points
 from .store import OutputStore
 from .units import with_records
 
@@ -300,18 +300,14 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     return pairs
 
 
-def manifest_task(out_dir, run_id, row, indexed, processed_files):
-    """Stage the run's row of ``runs``: its lists of inputs and of processed units come from
-    the index tables and the groups' lists in the scratch folder, so the driver never
-    holds them."""
-    files = pa.concat_tables([read_table(f) for f, _, _ in indexed]
-                             or [FILES_SCHEMA.empty_table()])
+def manifest_task(out_dir, run_id, row, processed_files):
+    """Stage the run's row of ``runs``: its list of processed units comes from the groups'
+    lists in the scratch folder, so the driver never holds it (the inputs are rows of the
+    ``inputs`` table, staged by the indexing tasks)."""
     processed = pa.concat_tables([read_table(f) for f in processed_files]
                                  or [pa.table({"checksum": pa.array([], pa.string())})])
     OutputStore(out_dir).stage_run(run_id, {
-        **row, "input_paths": _one_list(files.column("path")),
-        "input_checksums": _one_list(files.column("checksum")),
-        "processed_checksums": _one_list(processed.column("checksum"))})
+        **row, "processed_checksums": _one_list(processed.column("checksum"))})
 
 
 def _one_list(column):

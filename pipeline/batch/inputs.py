@@ -38,7 +38,7 @@ FLOAT_KEYS = ("mileage_km", "diameter_taperline_mm", "chainage_m", "flange_heigh
               "flange_thickness_mm", "qr_mm")
 #: Arrow schemas of the index tables.
 FILES_SCHEMA = pa.schema([("path", pa.string()), ("checksum", pa.string()),
-                          ("reject", pa.string())])
+                          ("profiles", pa.int32()), ("reject", pa.string())])
 RECORDS_SCHEMA = pa.schema([("path", pa.string()), ("checksum", pa.string()),
                             ("index", pa.int32()), ("points_file", pa.string()),
                             ("slot", pa.int32())]
@@ -213,7 +213,7 @@ def index_files(paths, points_file):
     arrays, shards = [], []
     for path in paths:
         checksum, profiles, reject = index_file(path)
-        for name, value in zip(FILES_SCHEMA.names, (str(path), checksum, reject)):
+        for name, value in zip(FILES_SCHEMA.names, (str(path), checksum, len(profiles), reject)):
             files[name].append(value)
         for index, (points, metadata) in enumerate(profiles):
             for name, value in (("path", str(path)), ("checksum", checksum), ("index", index),
@@ -233,10 +233,12 @@ def index_files(paths, points_file):
             np.bincount(np.array(shards, dtype=np.int64), minlength=SHARDS))
 
 
-def index_into(list_file, start, stop, folder, number):
+def index_into(list_file, start, stop, folder, number, store, run_id):
     """:func:`index_files` for an indexing task, on the paths of an :class:`InputList` file
     between byte offsets ``start`` and ``stop``: the points and both index tables go to
-    ``folder`` (``points-``, ``files-`` and ``records-<number>``).
+    ``folder`` (``points-``, ``files-`` and ``records-<number>``), and the files, as rows of
+    the ``inputs`` table, to the staging folder of ``run_id`` in ``store`` (an
+    :class:`~.store.OutputStore`).
 
     Returns
     -------
@@ -245,6 +247,9 @@ def index_into(list_file, start, stop, folder, number):
     """
     files, records, counts = index_files(listed_paths(list_file, start, stop),
                                          Path(folder) / f"points-{number:05d}.npz")
+    store.stage_table(run_id, "inputs", "inputs", {}, f"part-{run_id}-{number:05d}.parquet",
+                      {"run_id": pa.array([run_id] * files.num_rows, pa.string()),
+                       **{k: files.column(k).combine_chunks() for k in files.column_names}})
     out = []
     for name, table in (("files", files), ("records", records)):
         path = Path(folder) / f"{name}-{number:05d}.arrow"

@@ -297,7 +297,7 @@ def _stage(config, store, run_id, done, workers, progress):
     ranges = listed.ranges(per_task)
     progress.start("indexing", len(ranges))
     indexed = workers.compute([dask.delayed(index_into)(listed.path, start, stop,
-                                                        str(scratch), i)
+                                                        str(scratch), i, store, run_id)
                                for i, (start, stop) in enumerate(ranges)],
                               lambda result: progress.advance())
     staged = _Staged(listed.count, indexed)
@@ -332,8 +332,6 @@ def _stage(config, store, run_id, done, workers, progress):
                 _collect(store, config, staged, future.result(), oldest)
         for future, group in pending:
             _collect(store, config, staged, future.result(), group)
-    for points in store.scratch(run_id).glob("points-*.npz"):
-        points.unlink()  # the points have served; the index tables make the manifest
     if staged.rejects:
         store.stage_table(run_id, "rejects", "rejects", {}, f"part-{run_id}.parquet",
                           {"run_id": [run_id] * len(staged.rejects),
@@ -437,7 +435,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     }
     try:
         workers.compute([dask.delayed(manifest_task)(str(store.root), run_id, row,
-                                                      staged.indexed, staged.processed_files)])
+                                                      staged.processed_files)])
     except BaseException:
         store.discard(run_id)
         raise

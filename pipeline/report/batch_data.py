@@ -13,6 +13,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow.dataset as ds
 
@@ -91,7 +92,7 @@ def load_output(root, job):
         other = next(j for j in jobs if j != job)
         raise InputError(root, f"holds a {other} run, not a {job} run; use "
                                f"'conicity report {other} {root}'")
-    runs = runs.sort_values("started_at", ignore_index=True)
+    runs = _with_inputs(root, runs.sort_values("started_at", ignore_index=True))
     tables = {name: read_dataset(store, name) for name in ("summary", "rejects", "sections")}
     # A fleet run whose every input was rejected has rejects but no summary: still reported.
     for name in REQUIRED[job]:
@@ -244,6 +245,24 @@ def survey_pair(output, row):
                   back_to_back_mm=float(row["back_to_back_mm"]),
                   rail_inclination=float(row["inclination"]))
     return (setup,) + stored
+
+
+def _with_inputs(root, runs):
+    """``runs`` with each run's input files and their checksums as lists (``input_paths``,
+    ``input_checksums``), from the ``inputs/`` table; runs of earlier versions listed them
+    in their own row."""
+    by_run = {}
+    if (root / "inputs").is_dir():
+        inputs = pd.read_parquet(root / "inputs", columns=["run_id", "path", "checksum"])
+        by_run = {str(run): (list(group["path"]), list(group["checksum"]))
+                  for run, group in inputs.groupby("run_id", sort=False, observed=True)}
+    lists = []
+    for _, run in runs.iterrows():
+        own = run.get("input_paths")
+        lists.append(by_run.get(run["run_id"]) or (
+            (list(own), list(run["input_checksums"])) if isinstance(own, (list, np.ndarray))
+            else ([], [])))
+    return runs.assign(input_paths=[p for p, _ in lists], input_checksums=[c for _, c in lists])
 
 
 def short_digest(values, n=12):
