@@ -377,12 +377,25 @@ def test_a_commit_record_of_the_earlier_layout_is_rolled_forward(fleet, tmp_path
     run, run_id, staging, moved = _unpublish(out, victim)
     row = pd.read_parquet(run).iloc[0].to_dict()
     run.unlink()
+    # That layout listed the inputs in the row and knew nothing of superseding.
+    inputs = [f for f in moved if f.startswith("inputs/")]
+    listed = pd.concat([pd.read_parquet(staging / f) for f in inputs])
+    for f in inputs:
+        (staging / f).unlink()
+    row.pop("superseded_checksums")
+    row.update(input_paths=list(listed["path"]), input_checksums=list(listed["checksum"]))
+    moved = [f for f in moved if f not in inputs]
     (staging / "COMMIT").write_text(json.dumps({"files": moved, "run": {
         k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in row.items()}}, default=str))
     rolled, _ = OutputStore(victim).recover()
     assert rolled == [run_id]
     for name in TABLES:
-        pd.testing.assert_frame_equal(tables(victim)[name], tables(out)[name])
+        if name != "inputs":
+            pd.testing.assert_frame_equal(tables(victim)[name], tables(out)[name])
+    got, expected = tables(victim)["inputs"], tables(out)["inputs"]
+    pd.testing.assert_frame_equal(got[["path", "checksum"]], expected[["path", "checksum"]])
+    assert got["profiles"].isna().all()
+    assert len(OutputStore(victim).processed()) == 7  # six wheelsets and the broken file
 
 
 def test_rail_profiles_placed_by_file_are_replaced_by_their_re_export(tmp_path):

@@ -270,6 +270,17 @@ class OutputStore:
             tmp.write_text(json.dumps(record))
         self._publish(run_dir, record)
 
+    def _publish_legacy_row(self, run_id, row):
+        """The runs row of an earlier version's COMMIT record: its lists of input files go
+        to ``inputs/`` (how many profiles each gave is not known), the rest to ``runs/``."""
+        paths, checksums = row.pop("input_paths", []), row.pop("input_checksums", [])
+        row.setdefault("superseded_checksums", [])
+        write_parquet(self.root / "inputs" / f"part-{run_id}.parquet", to_arrow("inputs", {
+            "run_id": [run_id] * len(paths), "path": paths, "checksum": checksums,
+            "profiles": [None] * len(paths), "reject": [None] * len(paths)}))
+        write_parquet(self.root / "runs" / f"part-{run_id}.parquet",
+                      to_arrow("runs", {k: [v] for k, v in row.items()}))
+
     def _move(self, run_dir, rel):
         source, target = run_dir / rel, self.root / rel
         if source.exists():  # a publish cut short moved it already
@@ -282,8 +293,9 @@ class OutputStore:
         if "run" in record:  # written by an earlier version: the row is in the record itself
             for rel in record["files"]:
                 self._move(run_dir, rel)
-            write_parquet(self.root / "runs" / f"part-{run_dir.name}.parquet",
-                          to_arrow("runs", {k: [v] for k, v in record["run"].items()}))
+            for rel in record.get("delete", []):
+                (self.root / rel).unlink(missing_ok=True)
+            self._publish_legacy_row(run_dir.name, dict(record["run"]))
         else:
             *data, runs_file = record["files"]
             for rel in data:
