@@ -133,11 +133,10 @@ def write_parquet(path, arrow_table, use_dictionary=True):
 
     Text columns are dictionary-encoded (keys repeat over a curve's rows), numbers are not:
     their values rarely repeat, and trying a dictionary on them costs more time than the
-    rest of the write. ``use_dictionary=False`` for a table of unique text (a run's list of
-    input paths).
+    rest of the write. ``use_dictionary=False`` for a table of long unique lists (a run's
+    checksums).
     """
-    text = [f.name for f in arrow_table.schema
-            if pa.types.is_string(f.type) or pa.types.is_list(f.type)]
+    text = [f.name for f in arrow_table.schema if pa.types.is_string(f.type)]
     with atomic_path(path) as tmp:
         pq.write_table(arrow_table, tmp, use_dictionary=text if use_dictionary else False)
     return Path(path)

@@ -471,7 +471,7 @@ def test_groups_of_shards_give_the_same_tables(fleet, tmp_path, monkeypatch):
     monkeypatch.setattr(run, "RECORDS_PER_WORKER", 1)
     monkeypatch.setattr(run, "read_shards", lambda *a: groups.append(a[1:]) or read(*a))
     summary = run_job(load_config(cfg), tmp_path / "grouped")
-    assert len(groups) == 3  # one shard per vehicle: 16 profiles each, over the limit
+    assert len(groups) == 5  # 48 profiles in groups of about 10, a wheelset's 8 in one shard
     assert summary.new_units == 6 and len(summary.rejects) == 1
     expected, got = tables(out), tables(tmp_path / "grouped")
     for name in TABLES:
@@ -497,12 +497,15 @@ def test_inputs_are_listed_once_in_a_stable_order(tmp_path):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text("")
     a = tmp_path / "a"
-    inputs = [a, a / "b", a / "_old", a / "x.csv", a, tmp_path / "c.csv"]
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "w.csv").write_text("")
+    (a / "link").symlink_to(tmp_path / "d")  # a walk does not follow it: walked as an input
+    inputs = [a, a / "b", a / "_old", a / "x.csv", a, tmp_path / "c.csv", a / "link"]
     got = list(walk_inputs(inputs))
     assert got == [str(a / "x.csv"), str(tmp_path / "c.csv"), str(a / "b" / "y.csv"),
-                   str(a / "_old" / "z.csv")]
+                   str(a / "_old" / "z.csv"), str(a / "link" / "w.csv")]
     listed = list_inputs(inputs, tmp_path / "scratch" / "inputs.list")
-    assert listed.count == 4
+    assert listed.count == 5
     assert [p for start, stop in listed.ranges(64)
             for p in listed_paths(listed.path, start, stop)] == got
     with pytest.raises(InputError, match="does not exist"):
@@ -523,3 +526,19 @@ def test_progress_line_counts_every_group_to_the_end():
     silent = io.StringIO()
     _Progress(False, silent).advance(5)
     assert silent.getvalue() == ""
+
+
+def test_results_do_not_depend_on_the_order_of_the_inputs(fleet, tmp_path):
+    """A file named first is listed first, but a wheelset's sections are averaged in the
+    order of their files all the same: the same numbers to the last bit."""
+    root, _, out, _ = fleet
+    archive = root / "archive"
+    named = sorted(archive.glob("F_*_right_3.*"))[:2]
+    assert len(named) == 2
+    cfg = config(tmp_path / "fleet.toml", "fleet", [*named[::-1], archive],
+                 "[dask]\nunits_per_task = 2\n")
+    run_job(load_config(cfg), tmp_path / "out")
+    expected, got = tables(out, ["summary"]), tables(tmp_path / "out", ["summary"])
+    pd.testing.assert_frame_equal(got["summary"].drop(columns=["source_files"]),
+                                  expected["summary"].drop(columns=["source_files"]),
+                                  check_exact=True)

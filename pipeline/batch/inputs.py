@@ -106,13 +106,18 @@ def walk_inputs(inputs):
 
 
 def _walked_from(folder, root):
-    """True if walking ``root`` reaches ``folder`` (no hidden or underscore step between)."""
+    """True if walking ``root`` reaches ``folder``: no hidden or underscore folder and no
+    link to a folder (walks do not follow them) on the way."""
     if folder == root:
         return True
     if not folder.startswith(root.rstrip(os.sep) + os.sep):
         return False
-    return not any(part.startswith((".", "_"))
-                   for part in os.path.relpath(folder, root).split(os.sep))
+    step = root
+    for part in os.path.relpath(folder, root).split(os.sep):
+        step = os.path.join(step, part)
+        if part.startswith((".", "_")) or os.path.islink(step):
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -188,19 +193,28 @@ def index_file(path):
         return checksum, [], err.problem
 
 
-#: Shards of the records: a profile's shard follows from its fleet and vehicle (wheels) or
-#: line and track (rails), so every unit lies in one shard and the driver groups a few
-#: shards at a time (:func:`read_shards`), never the whole archive.
+#: Shards of the records: a profile's shard follows from the keys its unit is grouped by
+#: (:mod:`.units`), so every unit lies in one shard and the driver groups a few shards at a
+#: time (:func:`read_shards`), never the whole archive.
 SHARDS = 256
 
 
-def shard_of(metadata):
-    """The shard of a profile's records, from its metadata (stable across processes)."""
-    if metadata.get("kind") == "wheel":
-        parts = ("wheel", metadata.get("fleet"), metadata.get("vehicle"))
+def shard_of(keys, path):
+    """The shard of a profile's record from its typed keys (as :data:`KEYS` are stored)
+    and its file; stable across processes.
+
+    Wheels: fleet, vehicle, axle and measurement day (a wheelset measurement); rails: line,
+    track, chainage to 0.1 m (or the file, without one) and day (a cross-section). The
+    values are spelled as the grouping sees them: None and empty text alike.
+    """
+    day = (keys.get("measured_at") or "")[:10]
+    if keys.get("kind") == "wheel":
+        parts = ("wheel", keys.get("fleet"), keys.get("vehicle"), keys.get("axle"), day)
     else:
-        parts = (metadata.get("kind"), metadata.get("line"), metadata.get("track"))
-    return zlib.crc32("\0".join(str(p or "") for p in parts).encode()) % SHARDS
+        chainage = keys.get("chainage_m")
+        place = path if chainage is None or chainage != chainage else round(chainage, 1)
+        parts = (keys.get("kind"), keys.get("line"), keys.get("track"), place, day)
+    return zlib.crc32("\0".join("" if p is None else str(p) for p in parts).encode()) % SHARDS
 
 
 def index_files(paths, points_file):
@@ -219,10 +233,11 @@ def index_files(paths, points_file):
             for name, value in (("path", str(path)), ("checksum", checksum), ("index", index),
                                 ("points_file", str(points_file)), ("slot", len(arrays))):
                 records[name].append(value)
+            keys = {k: _typed_key(k, metadata.get(k)) for k in KEYS}
             for k in KEYS:
-                records[k].append(_typed_key(k, metadata.get(k)))
+                records[k].append(keys[k])
             arrays.append(points)
-            shards.append(shard_of(metadata))
+            shards.append(shard_of(keys, str(path)))
     if arrays:
         Path(points_file).parent.mkdir(parents=True, exist_ok=True)
         offsets = np.cumsum([0] + [a.shape[0] for a in arrays])

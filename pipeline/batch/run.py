@@ -133,14 +133,20 @@ class _Workers:
         # One task at a time per worker: dask's default batches of six leave one worker
         # idle at the end while the other works off its batch.
         options = {"scheduler": "processes", "pool": self._pool, "chunksize": 1}
-        if each is None:
-            return list(dask.compute(*tasks, **options))
-        from dask.callbacks import Callback
+        if each is not None:
+            # This compute's own callbacks (start, start_state, pretask, posttask, finish):
+            # the global ones of ``with Callback()`` would mix concurrent computes.
+            wanted = {t.key for t in tasks}
+            options["callbacks"] = [(None, None, None,
+                                     lambda key, result, *_: key in wanted and each(result),
+                                     None)]
+        return list(dask.compute(*tasks, **options))
 
-        # Callbacks are global: one sees the tasks of concurrent computes too, hence the keys.
-        wanted = {t.key for t in tasks}
-        with Callback(posttask=lambda key, result, *_: key in wanted and each(result)):
-            return list(dask.compute(*tasks, **options))
+    def stop(self):
+        """Cancel the tasks not yet started and wait for the running ones: a failed run's
+        staging is removed after this, and nothing may write into it later."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _Progress:
@@ -301,14 +307,12 @@ def _stage(config, store, run_id, done, workers, progress):
                                for i, (start, stop) in enumerate(ranges)],
                               lambda result: progress.advance())
     staged = _Staged(listed.count, indexed)
-    for files_table, _, _ in indexed:
-        unreadable = read_table(files_table).filter(pc.is_valid(pc.field("reject")))
-        paths, checksums, reasons = (unreadable.column(k).to_pylist()
-                                     for k in ("path", "checksum", "reject"))
-        keys = [read_reject_key(p, c) for p, c in zip(paths, checksums)]
-        staged.rejects += [{"input": p, "checksum": k, "reason": r, "stage": "read"}
-                           for p, k, r, new in zip(paths, keys, reasons, _new(done, keys))
-                           if new]
+    unreadable = [read_table(f).filter(pc.is_valid(pc.field("reject"))) for f, _, _ in indexed]
+    paths, checksums, reasons = ([v for t in unreadable for v in t.column(k).to_pylist()]
+                                 for k in ("path", "checksum", "reject"))
+    keys = [read_reject_key(p, c) for p, c in zip(paths, checksums)]
+    staged.rejects += [{"input": p, "checksum": k, "reason": r, "stage": "read"}
+                       for p, k, r, new in zip(paths, keys, reasons, _new(done, keys)) if new]
     counts = np.sum([c for _, _, c in indexed], axis=0) if indexed else np.zeros(SHARDS, int)
     progress.start("computing", int(counts.sum()))
 
@@ -319,19 +323,24 @@ def _stage(config, store, run_id, done, workers, progress):
     # waits for the driver.
     pending, tasks = [], 0  # (future, group) of the groups being computed, oldest first
     with ThreadPoolExecutor(max_workers=2) as computing:
-        limit = max(RECORDS_PER_GROUP, RECORDS_PER_WORKER * workers.count)
-        for number, (first, stop) in enumerate(_shard_groups(counts, limit)):
-            group = _group(config, store, run_id, done, staged, read_shards(indexed, first, stop),
-                           number, tasks)
-            tasks += len(group.tasks)
-            progress.advance(group.skipped)  # rejects and done units: no task computes them
-            if group.tasks:
-                pending.append((computing.submit(workers.compute, group.tasks, each), group))
-            if len(pending) == 2:
-                future, oldest = pending.pop(0)
-                _collect(store, config, staged, future.result(), oldest)
-        for future, group in pending:
-            _collect(store, config, staged, future.result(), group)
+        try:
+            limit = max(RECORDS_PER_GROUP, RECORDS_PER_WORKER * workers.count)
+            for number, (first, stop) in enumerate(_shard_groups(counts, limit)):
+                group = _group(config, store, run_id, done, staged,
+                               read_shards(indexed, first, stop), number, tasks)
+                tasks += len(group.tasks)
+                progress.advance(group.skipped)  # rejects and done units: no task for them
+                if len(pending) == 2:
+                    future, oldest = pending.pop(0)
+                    _collect(store, config, staged, future.result(), oldest)
+                if group.tasks:
+                    pending.append((computing.submit(workers.compute, group.tasks, each),
+                                    group))
+            for future, group in pending:
+                _collect(store, config, staged, future.result(), group)
+        except BaseException:
+            workers.stop()  # the groups in flight fail at once instead of running on
+            raise
     if staged.rejects:
         store.stage_table(run_id, "rejects", "rejects", {}, f"part-{run_id}.parquet",
                           {"run_id": [run_id] * len(staged.rejects),
@@ -412,6 +421,7 @@ def _run(config, out_dir, scheduler, workers, progress):
     try:
         staged = _stage(config, store, run_id, done, workers, progress)
     except BaseException:
+        workers.stop()
         store.discard(run_id)  # nothing is committed yet: leave no scratch or staged files
         raise
     del done
@@ -437,6 +447,7 @@ def _run(config, out_dir, scheduler, workers, progress):
         workers.compute([dask.delayed(manifest_task)(str(store.root), run_id, row,
                                                       staged.processed_files)])
     except BaseException:
+        workers.stop()
         store.discard(run_id)
         raise
     store.commit(run_id, staged.delete)

@@ -133,8 +133,8 @@ class OutputStore:
 
     def runs(self, columns=None):
         """The committed runs, as a pandas DataFrame (empty when there are none); only
-        ``columns`` if given (a run's lists of inputs are long: a nightly run lists the
-        whole archive)."""
+        ``columns`` if given (a run's lists of checksums can be long, and runs of earlier
+        versions list every input file in their row)."""
         import pandas as pd
 
         files = sorted((self.root / "runs").glob("part-*.parquet"))

@@ -103,6 +103,15 @@ def _day_codes(table):
         encoded.dictionary.to_pylist()
 
 
+def _file_order(table):
+    """Rank of each row in (path, position in file) order: a unit's profiles are averaged
+    in the order of their files, whatever order the index holds them in."""
+    order = pc.sort_indices(table, sort_keys=[("path", "ascending"), ("index", "ascending")])
+    rank = np.empty(table.num_rows, np.int64)
+    rank[order.to_numpy()] = np.arange(table.num_rows)
+    return rank
+
+
 def _value(codes, values, row):
     code = codes[row]
     return values[code] if code >= 0 else None
@@ -136,8 +145,10 @@ def wheelset_units(table):
         groups[tuple(int(columns[k][0][row]) for k in ("fleet", "vehicle", "axle"))
                + (int(day_codes[row]),)].append(row)
     side_codes, sides = columns["side"]
+    rank = _file_order(table)
     decoded = []
     for codes, members in groups.items():
+        members.sort(key=rank.__getitem__)
         key = tuple(columns[k][1][c] for k, c in zip(("fleet", "vehicle", "axle"), codes[:3]))
         decoded.append((key + (days[codes[3]] if codes[3] >= 0 else "",), members))
     units = []
@@ -188,8 +199,10 @@ def rail_units(table, section_length_m=100.0):
         # A later survey of the same place is a new cross-section, not a duplicate.
         groups[(line, track, section, position, day)].append(row)
     side_codes, sides = columns["side"]
+    rank = _file_order(table)
     units = []
     for key, members in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        members.sort(key=rank.__getitem__)
         by_side = defaultdict(int)
         for r in members:
             by_side[(sides[side_codes[r]] if side_codes[r] >= 0 else "") or "unknown"] += 1
