@@ -3,9 +3,9 @@
 The files are listed into a file (:func:`list_inputs`), not a Python list: an archive can
 hold millions. Indexing tasks each take a stretch of that list and write two Arrow tables
 (:func:`index_files`): the files (path, checksum, why unreadable) and the profiles' records
-(path, checksum, position, the metadata keys of :data:`KEYS`), sorted into shards by fleet
-and vehicle or line and track (:func:`shard_of`), so that the driver can read a few shards
-of every task's records at a time (:func:`read_shards`) and group them into units; tasks
+(path, checksum, position, the metadata keys of :data:`KEYS`), sorted into shards by the
+unit each belongs to (:func:`shard_of`), so that the driver can read a few shards of every
+task's records at a time (:func:`read_shards`) and group them into units; tasks
 turn their own slice back into :class:`InputRecord` objects (:func:`records_of`). The points
 stay with the workers: each indexing task, which has read and checked its files anyway,
 leaves their points in one ``.npz`` file in the run's scratch folder, and the task that

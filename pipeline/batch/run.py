@@ -2,8 +2,8 @@
 
 1. Recover the output folder (finish or drop runs that were killed, see :mod:`.store`).
 2. List the input files into the scratch folder and index them in parallel: content
-   checksum and the keys of their profiles, sorted into shards by fleet and vehicle (or
-   line and track); unreadable files become rejects.
+   checksum and the keys of their profiles, sorted into shards by the keys of the unit each
+   belongs to; unreadable files become rejects.
 3. Group the profiles into units (wheelsets or rail cross-sections), a few shards at a time,
    and drop the units and rejects a committed run already handled (by content checksum): a
    rerun does nothing.
