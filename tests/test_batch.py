@@ -542,3 +542,31 @@ def test_results_do_not_depend_on_the_order_of_the_inputs(fleet, tmp_path):
     pd.testing.assert_frame_equal(got["summary"].drop(columns=["source_files"]),
                                   expected["summary"].drop(columns=["source_files"]),
                                   check_exact=True)
+
+
+def test_a_failing_task_with_groups_in_flight_leaves_nothing_behind(fleet, tmp_path,
+                                                                    monkeypatch):
+    """A task that fails (its records file is damaged) in a run of several groups: the run
+    raises, nothing is published and no staging is left once it has returned."""
+    import pipeline.batch.run as run
+
+    _, cfg, _, _ = fleet
+    monkeypatch.setattr(run, "RECORDS_PER_GROUP", 10)
+    monkeypatch.setattr(run, "RECORDS_PER_WORKER", 1)
+    save = run.save_task_records
+
+    def damaged_second_group(records, chunks, records_file):
+        save(records, chunks, records_file)
+        if records_file.endswith("units-00001.arrow"):
+            with open(records_file, "r+b") as stream:
+                stream.truncate(64)
+
+    monkeypatch.setattr(run, "save_task_records", damaged_second_group)
+    out = tmp_path / "failed"
+    import pyarrow as pa
+
+    with pytest.raises(pa.ArrowInvalid):
+        run_job(load_config(cfg), out)
+    time.sleep(2)  # a task still running after the run returned would write by now
+    assert not (out / "runs").exists() and not (out / "summary").exists()
+    assert not (out / "_staging").exists()
