@@ -269,14 +269,19 @@ def index_into(list_file, start, stop, folder, number, store, run_id):
     for name, table in (("files", files), ("records", records)):
         path = Path(folder) / f"{name}-{number:05d}.arrow"
         path.parent.mkdir(parents=True, exist_ok=True)
-        with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
-            writer.write_table(table.combine_chunks())
+        write_ipc(path, table.combine_chunks())
         out.append(str(path))
     return out[0], out[1], counts
 
 
+def write_ipc(path, table):
+    """Write ``table`` to the Arrow IPC file ``path`` (a run's scratch tables)."""
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
+        writer.write_table(table)
+
+
 def read_table(path):
-    """An Arrow IPC file written by :func:`index_into`, read into memory."""
+    """An Arrow IPC file written by :func:`write_ipc`, read into memory."""
     with pa.OSFile(str(path), "rb") as source:
         return pa.ipc.open_file(source).read_all()
 

@@ -42,7 +42,7 @@ import pyarrow.parquet as pq
 from .. import __version__
 from .compute import fleet_task, manifest_task, survey_task, warm_up
 from .inputs import (SHARDS, index_into, list_inputs, read_reject_key, read_shards,
-                     read_table)
+                     read_table, write_ipc)
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_task_records, unit_files, wheelset_units
@@ -281,7 +281,6 @@ class _Staged:
     """What a run staged, for its commit."""
 
     inputs: int
-    indexed: list
     new_units: int = 0
     pairs: int = 0
     rejects: list = field(default_factory=list)
@@ -306,7 +305,7 @@ def _stage(config, store, run_id, done, workers, progress):
                                                         str(scratch), i, store, run_id)
                                for i, (start, stop) in enumerate(ranges)],
                               lambda result: progress.advance())
-    staged = _Staged(listed.count, indexed)
+    staged = _Staged(listed.count)
     unreadable = [read_table(f).filter(pc.is_valid(pc.field("reject"))) for f, _, _ in indexed]
     paths, checksums, reasons = ([v for t in unreadable for v in t.column(k).to_pylist()]
                                  for k in ("path", "checksum", "reject"))
@@ -398,16 +397,11 @@ def _collect(store, config, staged, results, group):
     staged.rejects += [x for r in results for x in r["rejects"]]
     staged.pairs += sum(r["pairs"] for r in results)
     staged.new_units += len(group.new)
-    _write_ipc(group.processed_file, pa.table({"checksum": pa.array(processed, pa.string())}))
+    write_ipc(group.processed_file, pa.table({"checksum": pa.array(processed, pa.string())}))
     staged.processed_files.append(group.processed_file)
     computed = set(processed)
     staged.superseded.update(_superseded(store, config.job,
                                          [u for u in group.new if u.checksum in computed]))
-
-
-def _write_ipc(path, table):
-    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
-        writer.write_table(table)
 
 
 def _run(config, out_dir, scheduler, workers, progress):
