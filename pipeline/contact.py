@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .compiled import side_contact_points
 from .errors import InputError
 from .profiles import Profile
 from .profiles.base import TAPERLINE_FROM_FLANGE_BACK_MM
@@ -53,7 +54,6 @@ Y_LIMIT_MM = 30.0
 PLACEMENTS = ("reference", "track")
 # The grid neighbours either side of a point, in grid steps.
 _NEIGHBOURS = np.array([-1.0, 0.0, 1.0])
-_NEIGHBOUR_STEPS = np.array([-1, 0, 1])
 
 
 def parse_inclination(text):
@@ -262,41 +262,6 @@ def prepare_wheel(wheel):
     return wheel
 
 
-def grid_minimum(grid, z_wheel, n_shift, m):
-    """Index of the smallest gap on the rail grid for each shift, and the gap there.
-
-    Parameters
-    ----------
-    grid : RailGrid
-    z_wheel : ndarray of float32
-        The wheel's z (-inf where undefined) on the grid's spacing, ``(n_shift - 1) m``
-        points longer than the rail grid: shift k meets rail point j with wheel point
-        ``(n_shift - 1 - k) m + j``.
-    n_shift, m : int
-
-    Returns
-    -------
-    i : ndarray of int
-        Grid index of the (first) minimum per shift.
-    gap : ndarray of float32
-        The gap there.
-
-    Notes
-    -----
-    One strided view puts the wheel under the rail grid for every shift, so the whole
-    (shifts x grid) gap is one array operation that streams through memory. Cutting the
-    search down to blocks that a lower bound of the gap cannot rule out (the rail's lowest
-    z minus the wheel's highest in each block) was tried: it finds the same minima, but its
-    gathers and short reductions cost twice the full pass on a 1,500-point rail grid.
-    """
-    item = z_wheel.itemsize
-    windows = np.ndarray((n_shift, grid.v.size), z_wheel.dtype, buffer=z_wheel,
-                         offset=(n_shift - 1) * m * item, strides=(-m * item, item))
-    gap = grid.z - windows
-    i = gap.argmin(axis=1)
-    return i, gap[np.arange(n_shift), i]
-
-
 @dataclass
 class SideContact:
     """Contact on one side for each displacement; positions in that side's profile frame."""
@@ -333,7 +298,7 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     -----
     The gap ``g(v) = z_rail(v) - z_wheel(v - shift - offset)`` is minimised on a grid of at
     most :data:`SEARCH_STEP_MM` (a multiple of the shift spacing, so the grid is shared by all
-    shifts; :func:`grid_minimum`), then refined from the parabola through the minimum and its
+    shifts; :func:`pipeline.compiled.grid_minima`), then refined from the parabola through the minimum and its
     neighbours by Newton steps on ``g'(v) = 0`` within the neighbouring grid cells.
 
     References
@@ -372,74 +337,41 @@ def evaluate_shared(evaluators, points):
 
 def contact_sides(sides):
     """:func:`side_contact` of several sides at once, ``[(wheel, rail, offset_mm,
-    shifts_mm, nominal_radius_mm), ...]``: the same numbers, with the spline evaluations of
-    sides that share a profile in one call. Returns a list of :class:`SideContact`."""
-    k = range(len(sides))
+    shifts_mm, nominal_radius_mm), ...]``: the wheels' values on the search grids in one
+    spline call for sides that share a wheel profile, then each side's search and Newton
+    refinement in compiled loops (:func:`pipeline.compiled.side_contact_points`). Returns a
+    list of :class:`SideContact`."""
     shifts = [np.asarray(side[3], dtype=float) for side in sides]
-    offsets = [float(side[2]) for side in sides]
-    wheels = [side[0] for side in sides]
-    rails = [side[1] for side in sides]
     search = []
-    for j in k:
-        n_shift = shifts[j].size
-        m, h = search_spacing(shifts[j])
-        grid = rail_grid(rails[j], h)
-        u = (grid.v[0] - offsets[j] - shifts[j][-1]) + h * np.arange(grid.v.size +
-                                                                     (n_shift - 1) * m)
-        search.append((n_shift, m, h, grid, u))
-    fine = evaluate_shared([w.spline_values for w in wheels], [s_[4] for s_ in search])
-    starts, bounds = [], []
-    for j in k:
-        n_shift, m, h, grid, _ = search[j]
-        v = grid.v
-        z_wheel = fine[j].astype(np.float32)
-        z_wheel[np.isnan(z_wheel)] = -np.inf
-        i, gap_min = grid_minimum(grid, z_wheel, n_shift, m)
-        touching = np.isfinite(gap_min) & (i > 0) & (i < v.size - 1)
-        ic = np.minimum(np.maximum(i, 1), v.size - 2)
-        # The gap at each minimum and its two neighbours, in double precision: the wheel's
-        # values there are on the grid already (shift k meets rail point j with wheel point
-        # (n_shift - 1 - k) m + j).
-        at = (n_shift - 1 - np.arange(n_shift)) * m + ic
-        g0, g1, g2 = (grid.z_near[ic] - fine[j].take(at[:, None] + _NEIGHBOUR_STEPS)).T
-        lo, hi = v[ic - 1], v[ic + 1]
-        # The steps are never NaN (where a spline is NaN, so is the curvature, and the step
-        # is 0), and clipping to the neighbouring cells keeps an overflowed one finite.
-        with np.errstate(invalid="ignore", divide="ignore"):
-            curvature = g0 - 2 * g1 + g2
-            delta = np.where(curvature > 0, 0.5 * (g0 - g2) / curvature, 0.0)
-        starts.append(np.minimum(np.maximum(v[ic] + delta * h, lo), hi))
-        bounds.append((lo, hi, touching))
-    rail_at = [r.spline_derivatives for r in rails]
-    wheel_at = [w.spline_derivatives for w in wheels]
-    vc = starts
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for _ in range(NEWTON_STEPS):
-            r = evaluate_shared(rail_at, vc)
-            w = evaluate_shared(wheel_at, [vc[j] - shifts[j] - offsets[j] for j in k])
-            new = []
-            for j in k:
-                bend = r[j][:, 2] - w[j][:, 2]
-                step = np.where(bend > 0, (r[j][:, 1] - w[j][:, 1]) / bend, 0.0)
-                new.append(np.minimum(np.maximum(vc[j] - step, bounds[j][0]), bounds[j][1]))
-            vc = new
-    uc = [vc[j] - shifts[j] - offsets[j] for j in k]
-    w = evaluate_shared(wheel_at, uc)
-    z_rail = evaluate_shared([r.spline_values for r in rails], vc)
+    for (wheel, rail, offset, _, _), shift in zip(sides, shifts):
+        m, h = search_spacing(shift)
+        grid = rail_grid(rail, h)
+        u = (grid.v[0] - float(offset) - shift[-1]) + h * np.arange(grid.v.size +
+                                                                    (shift.size - 1) * m)
+        search.append((m, h, grid, u))
+    fine = evaluate_shared([side[0].spline_values for side in sides], [s_[3] for s_ in search])
     out = []
-    for j in k:
-        nan = np.where(bounds[j][2], 1.0, np.nan)
-        wheel_y = uc[j] * nan
-        tan_gamma = -w[j][:, 1] * nan
+    for (wheel, rail, offset, _, radius), shift, (m, h, grid, _), fine_j in zip(
+            sides, shifts, search, fine):
+        z_wheel = fine_j.astype(np.float32)
+        z_wheel[np.isnan(z_wheel)] = -np.inf
+        rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
+        u, v, z_rail, z_wheel_at, slope, touching = side_contact_points(
+            grid.v, grid.z, grid.z_near, fine_j, z_wheel, shift, float(offset), m, h,
+            rail_at.coefficients, rail_at.x, rail_at.inverse_step or 0.0,
+            wheel_at.coefficients, wheel_at.x, wheel_at.inverse_step or 0.0, NEWTON_STEPS)
+        nan = np.where(touching, 1.0, np.nan)
+        wheel_y = u * nan
+        tan_gamma = -slope * nan
         moved = np.abs(wheel_y[1:] - wheel_y[:-1])
-        jump = np.zeros(shifts[j].size, dtype=bool)
+        jump = np.zeros(shift.size, dtype=bool)
         jump[1:] |= moved > JUMP_MM
         jump[:-1] |= moved > JUMP_MM
         out.append(SideContact(
             wheel_y_mm=wheel_y,
-            rail_y_mm=vc[j] * nan,
-            z_mm=z_rail[j] * nan,
-            rolling_radius_mm=(sides[j][4] + w[j][:, 0]) * nan,
+            rail_y_mm=v * nan,
+            z_mm=z_rail * nan,
+            rolling_radius_mm=(radius + z_wheel_at) * nan,
             tan_gamma_a=tan_gamma,
             flange=tan_gamma >= FLANGE_TAN_GAMMA,
             jump=jump,

@@ -131,7 +131,8 @@ class CubicEvaluator:
                                           extrapolate=False)
         self.x = np.ascontiguousarray(x, dtype=float)
         c = np.asarray(c, dtype=float)
-        self._c3 = np.ascontiguousarray(c.reshape(c.shape[0], c.shape[1], -1))
+        #: The coefficients as ``(4, m, k)``, C-contiguous (what the compiled loops read).
+        self.coefficients = np.ascontiguousarray(c.reshape(c.shape[0], c.shape[1], -1))
         self._rows = [np.ascontiguousarray(row) for row in c] if c.ndim == 2 else None
         self.x_first, self.x_last = float(self.x[0]), float(self.x[-1])
         self.n_intervals = self.x.size - 1
@@ -168,8 +169,8 @@ class CubicEvaluator:
             if _ppoly_evaluate is None:
                 return self.ppoly(t)
             flat = np.ascontiguousarray(t.ravel())
-            out = np.empty((flat.size, self._c3.shape[2]))
-            _ppoly_evaluate(self._c3, self.x, flat, 0, False, out)
+            out = np.empty((flat.size, self.coefficients.shape[2]))
+            _ppoly_evaluate(self.coefficients, self.x, flat, 0, False, out)
             return out.reshape(t.shape + self.columns)
         flat = t.ravel()
         i = self.intervals(flat)
