@@ -89,6 +89,18 @@ def _block_maxima(z, width):
     return out[:n]
 
 
+@njit(cache=True, nogil=True, fastmath={"nnan", "nsz", "reassoc"})
+def _block_min(grid_z, z_wheel, offset, start, stop):
+    """The smallest gap ``grid_z[j] - z_wheel[offset + j]`` for j in [start, stop). The gaps
+    are never NaN (undefined rail points are +inf, wheel points -inf) and a minimum does not
+    depend on the order or on the sign of a zero: the flags only let the loop run in SIMD."""
+    low = np.float32(np.inf)
+    for j in range(start, stop):
+        g = grid_z[j] - z_wheel[offset + j]
+        low = min(low, g)
+    return low
+
+
 @njit(cache=True, nogil=True)
 def grid_minima(grid_z, z_wheel, n_shift, m):
     """For each shift k, the index of the first smallest ``grid_z[j] - z_wheel[(n_shift - 1
@@ -123,10 +135,14 @@ def grid_minima(grid_z, z_wheel, n_shift, m):
                     continue
             if b < full and rail_min[b] - wheel_max[offset + b * BLOCK] > best:
                 continue
-            for j in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
-                g = grid_z[j] - z_wheel[offset + j]
-                if g < best or (g == best and j < at):
-                    best = g
+            start, stop = b * BLOCK, min(n, (b + 1) * BLOCK)
+            low = _block_min(grid_z, z_wheel, offset, start, stop)
+            if low < best or (low == best and start < at):
+                j = start
+                while grid_z[j] - z_wheel[offset + j] != low:
+                    j += 1
+                if low < best or j < at:
+                    best = low
                     at = j
         index[k] = at
         gap[k] = best
@@ -135,18 +151,36 @@ def grid_minima(grid_z, z_wheel, n_shift, m):
 
 
 @njit(cache=True, nogil=True)
-def side_contact_points(v, grid_z, z_near, fine, z_wheel, shifts, offset, m, h, rail_c, rail_x,
-                        rail_step, wheel_c, wheel_x, wheel_step, newton_steps):
+def wheel_samples(c, x, step, u_first, h, count):
+    """The wheel's z at ``u_first + h * arange(count)`` (column 0 of ``c``; NaN outside the
+    profile), and the same as float32 with -inf there, for the gap grid."""
+    fine = np.empty(count)
+    low = np.empty(count, np.float32)
+    for k in range(count):
+        u = u_first + h * k
+        i = interval(x, step, u)
+        fine[k] = cubic(c, x, i, 0, u) if i >= 0 else np.nan
+        low[k] = np.float32(fine[k]) if i >= 0 else -np.inf
+    return fine, low
+
+
+@njit(cache=True, nogil=True)
+def side_contact_points(v, grid_z, z_near, shifts, offset, m, h, rail_c, rail_x, rail_step,
+                        wheel_c, wheel_x, wheel_step, newton_steps):
     """The contact points of one side for each shift: the grid minimum of the gap
     (:func:`grid_minima`), the parabola through it and its neighbours, then Newton steps on
     the gap's slope within the neighbouring cells (:func:`pipeline.contact.contact_sides`).
 
-    ``rail_c``/``wheel_c`` are the (4, m, 3) coefficients of value, slope and curvature
-    (``spline_derivatives``). Returns the wheel points u, the rail points v, the rail's z
-    there, the wheel's z and slope at u, and whether the minimum lies inside the grid.
+    Shift k meets rail grid point j with the wheel point ``v[0] - offset - shifts[-1] +
+    h ((n_shift - 1 - k) m + j)``. ``rail_c``/``wheel_c`` are the (4, m, 3) coefficients of
+    value, slope and curvature (``spline_derivatives``). Returns the wheel points u, the rail
+    points v, the rail's z there, the wheel's z and slope at u, and whether the minimum lies
+    inside the grid.
     """
     n_shift = shifts.size
     n = v.size
+    fine, z_wheel = wheel_samples(wheel_c, wheel_x, wheel_step, v[0] - offset - shifts[-1], h,
+                                  n + (n_shift - 1) * m)
     i_min, gap_min = grid_minima(grid_z, z_wheel, n_shift, m)
     u_out = np.empty(n_shift)
     v_out = np.empty(n_shift)

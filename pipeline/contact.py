@@ -337,27 +337,17 @@ def evaluate_shared(evaluators, points):
 
 def contact_sides(sides):
     """:func:`side_contact` of several sides at once, ``[(wheel, rail, offset_mm,
-    shifts_mm, nominal_radius_mm), ...]``: the wheels' values on the search grids in one
-    spline call for sides that share a wheel profile, then each side's search and Newton
-    refinement in compiled loops (:func:`pipeline.compiled.side_contact_points`). Returns a
-    list of :class:`SideContact`."""
-    shifts = [np.asarray(side[3], dtype=float) for side in sides]
-    search = []
-    for (wheel, rail, offset, _, _), shift in zip(sides, shifts):
+    shifts_mm, nominal_radius_mm), ...]``: each side's search and Newton refinement in
+    compiled loops (:func:`pipeline.compiled.side_contact_points`). Returns a list of
+    :class:`SideContact`."""
+    out = []
+    for wheel, rail, offset, shift, radius in sides:
+        shift = np.asarray(shift, dtype=float)
         m, h = search_spacing(shift)
         grid = rail_grid(rail, h)
-        u = (grid.v[0] - float(offset) - shift[-1]) + h * np.arange(grid.v.size +
-                                                                    (shift.size - 1) * m)
-        search.append((m, h, grid, u))
-    fine = evaluate_shared([side[0].spline_values for side in sides], [s_[3] for s_ in search])
-    out = []
-    for (wheel, rail, offset, _, radius), shift, (m, h, grid, _), fine_j in zip(
-            sides, shifts, search, fine):
-        z_wheel = fine_j.astype(np.float32)
-        z_wheel[np.isnan(z_wheel)] = -np.inf
         rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
-        u, v, z_rail, z_wheel_at, slope, touching = side_contact_points(
-            grid.v, grid.z, grid.z_near, fine_j, z_wheel, shift, float(offset), m, h,
+        u, v, z_rail, z_wheel, slope, touching = side_contact_points(
+            grid.v, grid.z, grid.z_near, shift, float(offset), m, h,
             rail_at.coefficients, rail_at.x, rail_at.inverse_step or 0.0,
             wheel_at.coefficients, wheel_at.x, wheel_at.inverse_step or 0.0, NEWTON_STEPS)
         nan = np.where(touching, 1.0, np.nan)
@@ -371,7 +361,7 @@ def contact_sides(sides):
             wheel_y_mm=wheel_y,
             rail_y_mm=v * nan,
             z_mm=z_rail * nan,
-            rolling_radius_mm=(radius + z_wheel_at) * nan,
+            rolling_radius_mm=(radius + z_wheel) * nan,
             tan_gamma_a=tan_gamma,
             flange=tan_gamma >= FLANGE_TAN_GAMMA,
             jump=jump,
