@@ -2,7 +2,8 @@
 
 For each size, builds a fleet output folder (N worn S1002 wheelsets, their profiles stored
 as a fleet run stores them, both wheels of a wheelset within 0.3 mm of diameter) and a survey
-output folder (M worn 60E1 rail cross-sections in sections of 11), about square
+output folder (M worn 60E1 rail cross-sections in sections of 11, upright as the summary
+records), about square
 (pairs = 2 load cases x N x M), then runs ``conicity matrix``'s job in a fresh process on the
 local process pool (or ``--scheduler``) and prints, per size, the pairs, wall time, pairs per
 second and the peak resident memory of the driver and of the largest worker (each size in
@@ -82,8 +83,14 @@ def build(root, wheelsets, cross_sections, seed=0):
                 cols["side"].append(np.full(ry.size, side))
                 cols["y_mm"].append(ry)
                 cols["z_mm"].append(rz + wear)
-        _write(root / "survey" / "profiles", {"line": "B1", "section": f"km {s * 0.01:.3f}"},
+        section = {"line": "B1", "section": f"km {s * 0.01:.3f}"}
+        _write(root / "survey" / "profiles", section,
                {k: np.concatenate(v) for k, v in cols.items()})
+        # The frames the survey took the rails in, as its summary records them.
+        units = [f"r{c:06d}" for c in range(s, min(s + SECTION, cross_sections))]
+        _write(root / "survey" / "summary", section,
+               {"unit_checksum": units, "rail_frame_right": ["rail"] * len(units),
+                "rail_frame_left": ["rail"] * len(units)})
 
 
 def shape(pairs):

@@ -640,3 +640,43 @@ def test_matrix_partition_keys_keep_their_text(tmp_path):
     data = ds.dataset(tmp_path / "profiles", format="parquet", partitioning="hive")
     assert [_keys(f, tmp_path / "profiles") for f in data.get_fragments()] == [
         {"line": "0610", "section": "km 0.100"}]
+
+
+def test_matrix_takes_a_canted_rail_in_the_frame_the_survey_took_it(tmp_path):
+    """A rail measured already canted 1:40 (track frame) is not canted again: once by the
+    survey's recorded frame, once by the frame decided from its head where the survey's
+    summary does not name the cross-section. Canting it twice would give 0.009 here."""
+    fleet, survey = tmp_path / "fleet", tmp_path / "survey"
+    wheel_y, wheel_z = _points(S1002)
+    _write(fleet / "summary", {"fleet": "F", "month": "2026-05"}, {
+        "vehicle": ["V1"], "axle": ["1"], "unit_checksum": ["w1"],
+        "measured_at": pd.to_datetime(["2026-05-01"]),
+        "diameter_right_mm": [920.0], "diameter_left_mm": [920.0]})
+    _write(fleet / "profiles", {"fleet": "F", "month": "2026-05"}, {
+        "unit_checksum": ["w1"] * (2 * wheel_y.size), "side": ["right"] * wheel_y.size
+        + ["left"] * wheel_y.size, "y_mm": np.tile(wheel_y, 2), "z_mm": np.tile(wheel_z, 2)})
+    canted_y, canted_z = _points(RAIL.inclined(1 / 40))
+    for section, unit in (("km 0.000", "r1"), ("km 0.100", "r2")):
+        _write(survey / "profiles", {"line": "L1", "section": section}, {
+            "unit_checksum": [unit] * canted_y.size, "side": ["right"] * canted_y.size,
+            "y_mm": canted_y, "z_mm": canted_z})
+    _write(survey / "summary", {"line": "L1", "section": "km 0.000"}, {
+        "unit_checksum": ["r1"], "rail_frame_right": ["track"], "rail_frame_left": ["track"]})
+    config_path = tmp_path / "matrix.toml"
+    config_path.write_text(f'job = "matrix"\n[matrix]\nfleet_output = "{fleet}"\n'
+                           f'survey_output = "{survey}"\n[load_cases.empty]\n')
+    run_matrix(load_config(config_path), tmp_path / "out", _InProcess())
+    got = pd.read_parquet(tmp_path / "out" / "pairs").set_index("section")["tan_gamma_e"]
+    wheel = PointsProfile("w", "wheel", wheel_y, wheel_z)
+    canted = PointsProfile("r", "rail", canted_y, canted_z)
+    expected = float(analyse(Setup(
+        wheel, wheel, canted, canted, placement="track", rail_inclination=1 / 40,
+        rail_frame_right="track", rail_frame_left="track",
+        track_frame_inclination=1 / 40)).curve.at(3.0))
+    upright_y, upright_z = _points(RAIL)
+    upright = PointsProfile("u", "rail", upright_y, upright_z)
+    as_laid = float(analyse(Setup(wheel, wheel, upright, upright, placement="track",
+                                  rail_inclination=1 / 40)).curve.at(3.0))
+    assert got["km 0.000"] == pytest.approx(expected, abs=1e-12)
+    assert got["km 0.100"] == pytest.approx(expected, abs=1e-12)
+    assert expected == pytest.approx(as_laid, abs=0.001)  # 0.1747 and 0.1750

@@ -2,7 +2,8 @@
 
 The job reads two output folders: a fleet run's (the latest measurement of each wheelset:
 its averaged wheel profiles from ``profiles/`` and diameters from ``summary/``) and a survey's
-(its measured rails, as the survey used them, from ``profiles/``). Every wheelset meets every
+(its measured rails, as the survey used them, from ``profiles/``, each in the frame the survey
+took it in, upright or already canted: its summary's ``rail_frame_*``). Every wheelset meets every
 cross-section for every load case; a section's value for a wheelset is the mean over the
 section's cross-sections (UIC 519 §4), and the tables give
 
@@ -57,6 +58,8 @@ from .. import __version__
 from ..analysis import analyse
 from ..contact import Setup
 from ..errors import InputError
+from ..measurement.rails import rail_placement
+from ..profiles.rail_geometry import RAIL_FRAMES
 from ..profiles import PointsProfile
 from ..service_limits import section_speed, track_limit
 from ..storage import arrow_schema, atomic_path, to_arrow, write_parquet
@@ -123,6 +126,9 @@ class RailSection:
     section: str
     units: tuple
     files: tuple
+    #: Per cross-section, the frames (``rail``/``track``) the survey took its right and left
+    #: rail in, from its summary; None where the survey folder does not say.
+    frames: tuple = ()
 
     @property
     def label(self):
@@ -217,8 +223,30 @@ def rail_sections(survey_dir):
             entry = found.setdefault(key, (set(), set()))
             entry[0].update(str(u) for u in units)
             entry[1].add(fragment.path)
-    return [RailSection(line, section, tuple(sorted(units)), tuple(sorted(files)))
-            for (line, section), (units, files) in sorted(found.items())]
+    frames = _survey_frames(survey_dir)
+    out = []
+    for (line, section), (units, files) in sorted(found.items()):
+        units = tuple(sorted(units))
+        out.append(RailSection(line, section, units, tuple(sorted(files)),
+                               tuple(frames.get(u) for u in units)))
+    return out
+
+
+def _survey_frames(survey_dir):
+    """``{unit_checksum: (right frame, left frame)}``: the frame each rail was taken in by
+    the survey that stored it (its summary's ``rail_frame_right``/``_left``), so the matrix
+    puts a rail that came already canted on the track as the survey did; empty where the
+    folder has no summary with them."""
+    path = Path(survey_dir) / "summary"
+    names = ["unit_checksum", "rail_frame_right", "rail_frame_left"]
+    if not path.is_dir() or not any(path.rglob("*.parquet")):
+        return {}
+    dataset = ds.dataset(path, format="parquet", partitioning="hive")
+    if not set(names) <= set(dataset.schema.names):
+        return {}
+    table = dataset.to_table(columns=names)
+    return {str(u): (r, l) for u, r, l in zip(*(table[n].to_pylist() for n in names))
+            if r in RAIL_FRAMES and l in RAIL_FRAMES}
 
 
 def rail_cross_sections(survey_dir):
@@ -278,8 +306,11 @@ def prepared_wheels(fleet_dir, block):
     return wheels
 
 
-def _rails(sections):
-    """``[[(right, left) per cross-section] per section]``: each rail prepared once."""
+def _rails(sections, config):
+    """``[[(right, left, right frame, left frame) per cross-section] per section]``: each rail
+    read once, in the frame the survey took it in (else the one
+    :func:`pipeline.measurement.rails.rail_placement` decides, as a survey does for a file
+    that does not say)."""
     files = sorted({f for s in sections for f in s.files})
     units = pa.array([u for s in sections for u in s.units], pa.string())
     table = ds.dataset(files, format="parquet").to_table(
@@ -288,7 +319,7 @@ def _rails(sections):
     out = []
     for s in sections:
         pairs = []
-        for unit in s.units:
+        for unit, frames in zip(s.units, s.frames or (None,) * len(s.units)):
             right, left = profiles.get((unit, "right")), profiles.get((unit, "left"))
             if right is None and left is None:
                 # the one rail measured at a cross-section, whichever side it is labelled
@@ -296,7 +327,11 @@ def _rails(sections):
                 if not only:
                     raise InputError(unit, "rail cross-section without profiles")
                 right = only[0]
-            pairs.append((right or left, left or right))
+            right, left = right or left, left or right
+            if frames is None:
+                frames = tuple(rail_placement(rail, config.inclination, config.rail_frame)
+                               ["frame"] for rail in (right, left))
+            pairs.append((right, left, *frames))
         out.append(pairs)
     return out
 
@@ -315,7 +350,7 @@ def matrix_task(fleet_dir, block, sections, config, staging):
         sections, None there), ``pairs`` and ``failed``.
     """
     wheels = prepared_wheels(fleet_dir, block)
-    rails = _rails(sections)
+    rails = _rails(sections, config)
     load_cases = config.load_cases
     amplitude = config.limit_amplitude_mm
     n = len(block.units)
@@ -328,11 +363,13 @@ def matrix_task(fleet_dir, block, sections, config, staging):
             inclination = config.inclination + load_case.inclination_change
             for w, (right, left) in wheels.items():
                 found = []
-                for rail_right, rail_left in cross_sections:
+                for rail_right, rail_left, frame_right, frame_left in cross_sections:
                     setup = Setup(right, left, rail_right, rail_left,
                                   block.diameters_right_mm[w], block.diameters_left_mm[w],
                                   placement="track", gauge_mm=gauge,
-                                  back_to_back_mm=back_to_back, rail_inclination=inclination)
+                                  back_to_back_mm=back_to_back, rail_inclination=inclination,
+                                  rail_frame_right=frame_right, rail_frame_left=frame_left,
+                                  track_frame_inclination=config.inclination)
                     pairs += 1
                     try:
                         curve = analyse(setup, step_mm=config.step_mm,
