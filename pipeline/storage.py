@@ -258,3 +258,42 @@ def write_parquet(path, arrow_table, use_dictionary=True):
     with atomic_path(path) as tmp:
         pq.write_table(arrow_table, tmp, use_dictionary=text if use_dictionary else False)
     return Path(path)
+
+
+def partition_keys(folder):
+    """Names of the hive partition keys (``name=value`` folders) of a dataset folder, in
+    path order, from its first Parquet file; () for none."""
+    folder = Path(folder)
+    first = next(iter(sorted(folder.rglob("*.parquet"))), None)
+    if first is None:
+        return ()
+    return tuple(part.split("=", 1)[0] for part in first.relative_to(folder).parts[:-1]
+                 if "=" in part)
+
+
+def text_partitioning(folder):
+    """The hive partitioning of a dataset folder with every key read as text, as the store
+    wrote it. pyarrow's own discovery infers types: ``fleet=007`` would come back as the
+    number 7 and ``line=0610`` as 610, and then match no configured fleet or line."""
+    import pyarrow.dataset as ds
+
+    return ds.partitioning(pa.schema([(k, pa.string()) for k in partition_keys(folder)]),
+                           flavor="hive")
+
+
+def open_dataset(folder):
+    """A hive-partitioned Parquet dataset of an output folder, keys as text
+    (:func:`text_partitioning`).
+
+    Examples
+    --------
+    >>> import tempfile, pyarrow.parquet as pq
+    >>> with tempfile.TemporaryDirectory() as root:
+    ...     Path(root, "fleet=007").mkdir()
+    ...     pq.write_table(pa.table({"x": [1.0]}), f"{root}/fleet=007/part.parquet")
+    ...     open_dataset(root).to_table().column("fleet").to_pylist()
+    ['007']
+    """
+    import pyarrow.dataset as ds
+
+    return ds.dataset(folder, format="parquet", partitioning=text_partitioning(folder))

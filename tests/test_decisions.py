@@ -190,11 +190,11 @@ def _history(vehicle, mileage_km, tan3, diameter_mm=920.0, sd_mm=32.0, run_id="r
                                ("qr", 10.0))}})
 
 
-def _fleet_store(tmp_path, frames, limit="tan_gamma_e_max = 0.30\n"):
+def _fleet_store(tmp_path, frames, limit="tan_gamma_e_max = 0.30\n", fleet="F"):
     config_path = tmp_path / "fleet.toml"
     config_path.write_text(f'job = "fleet"\ninputs = ["."]\n[limits]\n{limit}')
     store = OutputStore(tmp_path / "out")
-    folder = store.root / "summary" / partition_path({"fleet": "F", "month": "2026-01"})
+    folder = store.root / "summary" / partition_path({"fleet": fleet, "month": "2026-01"})
     folder.mkdir(parents=True, exist_ok=True)
     rows = pd.concat(frames, ignore_index=True)
     pq.write_table(pa.Table.from_pandas(rows, preserve_index=False), folder / "part.parquet")
@@ -271,6 +271,25 @@ def test_forecasts_are_refreshed_only_for_wheelsets_with_new_rows(tmp_path):
     assert after.loc["A"].equals(before.loc["A"])
     assert after.loc["B", "based_on_rows"] == 5 and after.loc["B", "last_run_id"] == "r2"
     assert after.loc["B", "last_value"] == 0.2
+
+
+def test_a_fleet_named_in_digits_keeps_its_name_and_its_limit(tmp_path):
+    # fleet=007 read back as the number 7 would be forecast under fleet=7 with the run's
+    # limit 0.30 instead of its own 0.20: reached at 50,000 km, not at 100,000 km.
+    mileage = np.arange(0.0, 40_001.0, 10_000.0)
+    store, config = _fleet_store(
+        tmp_path, [_history("V", mileage, 0.10 + 0.02 * mileage / 10_000)],
+        limit='tan_gamma_e_max = 0.30\n[limits.fleets."007"]\ntan_gamma_e_max = 0.20\n',
+        fleet="007")
+    write_forecasts(store, config)
+    assert [p.name for p in (store.root / "forecast").iterdir()] == ["fleet=007"]
+    row = _forecast(store).loc["V"]
+    assert row["limit"] == 0.20
+    assert row["predicted_mileage_km"] == pytest.approx(50_000.0, rel=1e-9)
+    from pipeline.storage import open_dataset
+
+    assert set(open_dataset(store.root / "forecast").to_table().column("fleet").to_pylist()) \
+        == {"007"}
 
 
 def test_indicators_that_do_not_wear_towards_the_limit_are_said_so():

@@ -12,12 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from ..forecast import fit_cycle, limit_crossing, mileage_rate_km_per_day, turning_events
 from ..profiles.wear import wear_limits
-from ..storage import arrow_schema, to_arrow, write_parquet
+from ..storage import arrow_schema, open_dataset, to_arrow, write_parquet
 from .store import partition_path
 
 #: Per-wheel indicators: summary column stem, limit key of the config, wear raises it.
@@ -56,7 +55,7 @@ def write_forecasts(store, config):
     folder = store.root / "summary"
     if not folder.is_dir() or not any(folder.rglob("*.parquet")):
         return
-    dataset = ds.dataset(folder, format="parquet", partitioning="hive")
+    dataset = open_dataset(folder)
     columns = _history_columns(config)
     summary = dataset.to_table(columns=columns + ["fleet"])
     fleets = pc.cast(summary.column("fleet"), pa.string()).to_numpy(zero_copy_only=False)

@@ -62,7 +62,7 @@ from ..measurement.rails import rail_placement
 from ..profiles.rail_geometry import RAIL_FRAMES
 from ..profiles import PointsProfile
 from ..service_limits import section_speed, track_limit
-from ..storage import arrow_schema, atomic_path, to_arrow, write_parquet
+from ..storage import arrow_schema, atomic_path, open_dataset, to_arrow, write_parquet
 from .store import OutputStore, new_run_id, partition_path
 
 #: Worst sections kept per wheelset.
@@ -139,7 +139,7 @@ def _dataset(folder, name, what):
     path = folder / name
     if not path.is_dir() or not any(path.rglob("*.parquet")):
         raise InputError(folder, f"holds no {name}/ tables: not the output folder of a {what}")
-    return ds.dataset(path, format="parquet", partitioning="hive")
+    return open_dataset(path)
 
 
 def _keys(fragment, root):
@@ -241,7 +241,7 @@ def _survey_frames(survey_dir):
     names = ["unit_checksum", "rail_frame_right", "rail_frame_left"]
     if not path.is_dir() or not any(path.rglob("*.parquet")):
         return {}
-    dataset = ds.dataset(path, format="parquet", partitioning="hive")
+    dataset = open_dataset(path)
     if not set(names) <= set(dataset.schema.names):
         return {}
     table = dataset.to_table(columns=names)
@@ -289,7 +289,7 @@ def prepared_wheels(fleet_dir, block):
     root = Path(fleet_dir) / "profiles"
     files = [str(p) for folder in block.folders for p in sorted((root / folder).glob("*.parquet"))]
     data = (ds.dataset(files, format="parquet") if files
-            else ds.dataset(root, format="parquet", partitioning="hive"))
+            else open_dataset(root))
     table = data.to_table(columns=_POINT_COLUMNS,
                           filter=pc.field("unit_checksum").isin(pa.array(block.units,
                                                                          pa.string())))

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from ..measurement.rails import group_sections, section_statistics
 from ..service_limits import assess_section, section_speed
 from .compute import AMPLITUDES_MM
-from ..storage import to_arrow, write_parquet
+from ..storage import open_dataset, to_arrow, write_parquet
 from .store import partition_path
 
 
@@ -23,7 +22,7 @@ def read_dataset(store, table):
     folder = store.root / table
     if not folder.is_dir() or not any(folder.rglob("*.parquet")):
         return None
-    return ds.dataset(folder, format="parquet", partitioning="hive").to_table().to_pandas()
+    return open_dataset(folder).to_table().to_pandas()
 
 
 def write_sections(store, config):

@@ -25,6 +25,7 @@ from ..batch.store import STAGING, OutputStore
 from ..conicity import ConicityCurve
 from ..contact import ContactTable, Setup, SideContact
 from ..errors import InputError
+from ..storage import open_dataset
 
 #: Tables each job's report cannot do without.
 REQUIRED = {"fleet": ("summary",), "survey": ("summary", "sections")}
@@ -140,7 +141,7 @@ def _filtered(root, table, unit_checksum, load_case, reference):
     folder = Path(root) / table
     if not folder.is_dir():
         return None
-    dataset = ds.dataset(folder, format="parquet", partitioning="hive")
+    dataset = open_dataset(folder)
     expr = ((ds.field("unit_checksum") == unit_checksum) & (ds.field("load_case") == load_case)
             & (ds.field("reference") == reference))
     frame = dataset.to_table(filter=expr).to_pandas()
@@ -185,7 +186,7 @@ def _stored_profiles(output, table, expr, label):
     if not folder.is_dir():
         raise InputError(output.root, f"no {table}/ table (the profiles of {label}); made "
                                       "by an earlier version: run into a new folder")
-    frame = ds.dataset(folder, format="parquet", partitioning="hive").to_table(
+    frame = open_dataset(folder).to_table(
         filter=expr).to_pandas()
     if table == "references":  # every committed run stores them: the latest run's
         frame = frame[frame["run_id"] == frame["run_id"].max()]

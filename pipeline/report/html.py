@@ -26,7 +26,7 @@ import pandas as pd
 
 from .. import __version__
 from ..errors import InputError, printable
-from ..storage import atomic_path
+from ..storage import atomic_path, open_dataset
 from . import batch_figures as bf
 from . import decision_figures as dfig
 from .batch_data import (fleet_pair, load_matrix, load_output, short_digest,
@@ -629,7 +629,7 @@ def _latest_curves(page, output, latest, load_cases, palette, limits):
         page.note("No conicity/ table in the folder: curves not drawn.")
         return
     units = sorted(set(latest["unit_checksum"]))
-    curves = ds.dataset(folder, format="parquet", partitioning="hive").to_table(
+    curves = open_dataset(folder).to_table(
         filter=ds.field("unit_checksum").isin(units),
         columns=["unit_checksum", "load_case", "yhat_mm", "tan_gamma_e"]).to_pandas()
     page.p("The whole tan γe(ŷ) curve of each wheelset's latest measurement: where it "
