@@ -165,6 +165,42 @@ def wheel_samples(c, x, step, u_first, h, count):
 
 
 @njit(cache=True, nogil=True)
+def local_contact_point(v, rail_at, wheel_c, wheel_x, wheel_step, shift, offset):
+    """The contact of :func:`pipeline.flags.local_contact` on its rail grid: the first
+    smallest gap ``rail_at[j, 0] - z_wheel(v[j] - shift - offset)`` (undefined gaps +inf),
+    then one Newton step on the gap's slope, kept within the neighbouring grid cells.
+
+    ``rail_at`` holds the rail's value, slope and curvature at ``v``; ``wheel_c`` the
+    (4, m, 3) coefficients of the wheel's. Returns ``(wheel_y, rail_y, tan_gamma_a)``, NaN
+    where no gap is defined.
+    """
+    n = v.size
+    best = np.inf
+    at = -1
+    for j in range(n):
+        x = v[j] - shift - offset
+        i = interval(wheel_x, wheel_step, x)
+        if i < 0:
+            continue
+        g = rail_at[j, 0] - cubic(wheel_c, wheel_x, i, 0, x)
+        if np.isfinite(g) and (at < 0 or g < best):
+            best = g
+            at = j
+    if at < 0:
+        return np.nan, np.nan, np.nan
+    vc = v[at]
+    x = vc - shift - offset
+    i = interval(wheel_x, wheel_step, x)
+    slope, curvature = cubic(wheel_c, wheel_x, i, 1, x), cubic(wheel_c, wheel_x, i, 2, x)
+    bend = rail_at[at, 2] - curvature
+    step = 0.0
+    if np.isfinite(bend) and bend > 0:
+        step = min(max(-(rail_at[at, 1] - slope) / bend, v[max(at - 1, 0)] - vc),
+                   v[min(at + 1, n - 1)] - vc)
+    return vc + step - shift - offset, vc + step, -(slope + curvature * step)
+
+
+@njit(cache=True, nogil=True)
 def side_contact_points(v, grid_z, z_near, shifts, offset, m, h, rail_c, rail_x, rail_step,
                         wheel_c, wheel_x, wheel_step, newton_steps):
     """The contact points of one side for each shift: the grid minimum of the gap

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
+from .compiled import local_contact_point
 from .contact import FLANGE_TAN_GAMMA, JUMP_MM
 from .profiles.wear import wear_limit_problems, wear_parameters
 
@@ -97,24 +98,11 @@ def local_contact(wheel, rail, offset_mm, shift_mm, v_lo_mm, v_hi_mm, rail_grid=
             return np.nan, np.nan, np.nan
         v = np.linspace(lo, hi, max(3, int(np.ceil((hi - lo) / _LOCAL_STEP_MM)) + 1))
         rail_z = rail.spline_derivatives(v)
-    # The wheel's heights on the grid, then its slope and curvature at the grid minimum
-    # only (the columns of spline_derivatives are the spline's own, to the bit).
-    x = v - shift_mm - offset_mm
-    gap = rail_z[:, 0] - wheel.spline(x)
-    gap[~np.isfinite(gap)] = np.inf
-    i = int(np.argmin(gap))
-    if not np.isfinite(gap[i]):
-        return np.nan, np.nan, np.nan
-    vc = v[i]
-    r, w = rail_z[i], wheel.spline_derivatives(x[i:i + 1])[0]
-    bend = r[2] - w[2]
-    step = 0.0
-    if np.isfinite(bend) and bend > 0:
-        step = float(min(max(-(r[1] - w[1]) / bend, v[max(i - 1, 0)] - vc),
-                         v[min(i + 1, v.size - 1)] - vc))
-    u = vc + step - shift_mm - offset_mm
-    # The wheel slope at the refined point, to first order in the (sub-0.005 mm) step.
-    return float(u), float(vc + step), float(-(w[1] + w[2] * step))
+    evaluator = wheel.spline_derivatives
+    u, vc, tan_gamma = local_contact_point(v, rail_z, evaluator.coefficients, evaluator.x,
+                                           evaluator.inverse_step or 0.0, float(shift_mm),
+                                           float(offset_mm))
+    return float(u), float(vc), float(tan_gamma)
 
 
 def _local_rail_grid(rail, v_lo_mm, v_hi_mm):
