@@ -14,6 +14,8 @@ callers' tests pin the numbers of the array code this replaced.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -188,3 +190,374 @@ def side_contact_points(v, grid_z, z_near, fine, z_wheel, shifts, offset, m, h, 
         z_at[k] = cubic(wheel_c, wheel_x, iw, 0, u) if iw >= 0 else nan
         slope_at[k] = cubic(wheel_c, wheel_x, iw, 1, u) if iw >= 0 else nan
     return u_out, v_out, z_rail, z_at, slope_at, touching
+
+
+# ---------------------------------------------------------------------------------------------
+# Contact with wheelset roll (pipeline.roll): the whole iteration of a roll table.
+#
+# The iteration makes some 40 small passes over the shifts still iterating (Newton steps,
+# searches, checks of a searched point), each a few dozen operations on a few hundred
+# points: as array code, numpy's call cost is most of its time. Here each shift is worked
+# through on its own with the arithmetic of that array code (each expression in its order,
+# cos and sin from the C library as numpy's, the splines as PPoly), so that its decisions
+# and numbers are the same to the bit.
+# ---------------------------------------------------------------------------------------------
+
+#: One side of the wheelset as the roll kernels read it. ``v``, ``grid_z``: the rail's search
+#: grid (float32 z, inf where undefined); ``z_wheel``, ``lever``: the wheel on the shared
+#: grid (float32; ``-inf`` and 0 where undefined, :func:`wheel_search_grid`); ``shifts`` of
+#: the wheel over its rail, mm, ``offset`` of the placement, mm, ``radius`` the nominal one,
+#: mm, ``m`` grid steps per shift step; ``*_c``, ``*_x``, ``*_step``: the (4, m, 3)
+#: coefficients of value, slope and curvature, breakpoints and inverse step (0: bisection)
+#: of the wheel's and the rail's :class:`~pipeline.profiles.base.CubicEvaluator`;
+#: ``u_min``, ``u_max``: the wheel profile's ends, mm.
+RollSide = namedtuple("RollSide", "v grid_z z_wheel lever shifts offset radius m wheel_c "
+                                  "wheel_x wheel_step rail_c rail_x rail_step u_min u_max")
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _profiles(side):
+    """The side's wheel and rail cubics as ``(coefficients, breakpoints, inverse step)``
+    tuples, read out of the :data:`RollSide` once, before a loop: a loop that reads the
+    arrays of its argument tuple pays reference counting on each read (several times the
+    cost of the arithmetic)."""
+    return ((side.wheel_c, side.wheel_x, side.wheel_step),
+            (side.rail_c, side.rail_x, side.rail_step))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _spline3(profile, t):
+    """Value, slope and curvature of a three-column cubic ``profile`` at t; NaN outside its
+    breakpoints (PPoly without extrapolation)."""
+    c, x, inverse_step = profile
+    i = interval(x, inverse_step, t)
+    if i < 0:
+        return np.nan, np.nan, np.nan
+    return cubic(c, x, i, 0, t), cubic(c, x, i, 1, t), cubic(c, x, i, 2, t)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _spline1(profile, t):
+    """Value of a three-column cubic ``profile`` at t (column 0), NaN outside its breakpoints."""
+    c, x, inverse_step = profile
+    i = interval(x, inverse_step, t)
+    if i < 0:
+        return np.nan
+    return cubic(c, x, i, 0, t)
+
+
+@njit(cache=True, nogil=True)
+def wheel_search_grid(u, wheel_c, wheel_x, wheel_step, radius, y_w):
+    """The wheel's float32 z at the grid points u (``-inf`` where undefined, so that such
+    points never hold a gap's minimum) and the first-order change of the rolled wheel's
+    height over a fixed rail point per unit roll, ``z'(u) (z(u) + R) + u + Y_w`` (0 where
+    undefined), for the whole-profile searches of :func:`roll_contact`.
+
+    Parameters
+    ----------
+    u : ndarray
+        Wheel points, mm.
+    wheel_c, wheel_x, wheel_step
+        The wheel's three-column cubic (:data:`RollSide`).
+    radius, y_w : float
+        Nominal radius and lateral distance of the wheel origin from the wheelset centre, mm.
+
+    Returns
+    -------
+    z_wheel, lever : ndarray of float32
+    """
+    wheel = (wheel_c, wheel_x, wheel_step)
+    z_wheel = np.empty(u.size, np.float32)
+    lever = np.empty(u.size, np.float32)
+    for j in range(u.size):
+        z, z1, _ = _spline3(wheel, u[j])
+        z_wheel[j] = np.float32(z)
+        lever[j] = np.float32(z1 * (z + radius) + u[j] + y_w)
+        if np.isnan(z_wheel[j]):
+            z_wheel[j] = -np.inf
+            lever[j] = 0.0
+        elif np.isnan(lever[j]):
+            lever[j] = 0.0
+    return z_wheel, lever
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rolled_gap(wheel, rail, radius, y_w, shift, u, theta):
+    """The gap between rail and rolled wheel at the wheel point u (wheel rolled by theta
+    about the wheelset centre ``(-Y_w, -R)``, ``shift`` the lateral shift plus placement
+    offset) and its derivatives: g, dg/du, d2g/du2, dg/dtheta, then the rail point v, the
+    rail's z and slope there and the wheel's z at u (:mod:`pipeline.roll`)."""
+    z, z1, z2 = _spline3(wheel, u)
+    c, s = np.cos(theta), np.sin(theta)
+    ds, dz = u + y_w, z + radius
+    v = -y_w + ds * c - dz * s + shift
+    z_rot = -radius + ds * s + dz * c
+    r0, r1, r2 = _spline3(rail, v)
+    v1, v2 = c - z1 * s, -z2 * s
+    w1, w2 = s + z1 * c, z2 * c
+    g = r0 - z_rot
+    g1 = r1 * v1 - w1
+    g2 = r2 * v1 * v1 + r1 * v2 - w2
+    g_theta = r1 * (-ds * s - dz * c) - (ds * c - dz * s)
+    return g, g1, g2, g_theta, v, r0, r1, z
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _newton(u, g, g1, g2, u_min, u_max, step_limit):
+    """One safeguarded Newton step on g'(u) = 0, at most ``step_limit`` mm and u kept on the
+    wheel ``[u_min, u_max]``: the new u and the predicted minimum ``g - (u - u_new) g' / 2``."""
+    step = g1 / g2 if g2 > 0 else 0.0  # a concave or flat gap: no step
+    if not np.isfinite(step):
+        step = 0.0
+    step = _min(_max(step, -step_limit), step_limit)
+    new = _min(_max(u - step, u_min), u_max)
+    return new, g - 0.5 * (u - new) * g1
+
+
+@njit(cache=True, nogil=True)
+def _grid_candidates(side):
+    """Wheel point u of each shift's grid minimum of the gap without roll, and whether it
+    lies inside both profiles (:func:`grid_minima`, the search of the contact without roll)."""
+    v, shifts, offset = side.v, side.shifts, side.offset
+    index, gap = grid_minima(side.grid_z, side.z_wheel, shifts.size, side.m)
+    u = np.empty(shifts.size)
+    touching = np.empty(shifts.size, np.bool_)
+    for k in range(shifts.size):
+        i = index[k]
+        u[k] = v[i] - shifts[k] - offset
+        touching[k] = np.isfinite(gap[k]) and 0 < i < v.size - 1
+    return u, touching
+
+
+@njit(cache=True, nogil=True)
+def _linearised_candidate(side, k, theta):
+    """Wheel point u of the grid minimum of shift k's gap over the whole profile with its
+    change linearised in the roll theta (float32, ``gap - theta lever``), and whether it lies
+    inside both profiles. The first of equal minima, and the first NaN if any, as
+    ``np.argmin``."""
+    grid_z, z_wheel, lever = side.grid_z, side.z_wheel, side.lever
+    n = grid_z.size
+    offset = (side.shifts.size - 1 - k) * side.m
+    t = np.float32(theta)
+    best = np.float32(np.inf)
+    at = 0
+    for j in range(n):
+        g = (grid_z[j] - z_wheel[offset + j]) - t * lever[offset + j]
+        if np.isnan(g):
+            best, at = g, j
+            break
+        if j == 0 or g < best:
+            best, at = g, j
+    touching = np.isfinite(best) and 0 < at < n - 1
+    return side.v[at] - side.shifts[k] - side.offset, touching
+
+
+@njit(cache=True, nogil=True)
+def _rolled_candidate(side, y_w, k, theta, around, span, reach_mm):
+    """Wheel point u of the smallest exact rolled gap of shift k (roll theta) at the points
+    ``around + reach span`` (``reach = reach_mm + 2 R |theta|``, beyond the roll's lateral
+    swing), and whether it lies inside both profiles (not at an end of the points)."""
+    wheel, rail = _profiles(side)
+    radius = side.radius
+    reach = reach_mm + 2 * radius * abs(theta)
+    c, s = np.cos(theta), np.sin(theta)
+    shift = side.shifts[k] + side.offset
+    best = np.inf
+    at = 0
+    best_u = around
+    for j in range(span.size):
+        u = around + reach * span[j]
+        ds, dz = u + y_w, _spline1(wheel, u) + radius
+        v = -y_w + ds * c - dz * s + shift
+        z_rot = -radius + ds * s + dz * c
+        g = _spline1(rail, v) - z_rot
+        if np.isnan(g):
+            g = np.inf  # off either profile: never the minimum
+        if j == 0 or g < best:
+            best, at, best_u = g, j, u
+    return best_u, np.isfinite(best) and 0 < at < span.size - 1
+
+
+@njit(cache=True, nogil=True)
+def _take(side, y_w, k, theta, u_now, u_new, touching):
+    """Whether a searched point u_new replaces the current contact point u_now of shift k
+    (roll theta): it lies inside both profiles and its rolled gap is not higher (or either
+    is NaN)."""
+    if not touching:
+        return False
+    wheel, rail = _profiles(side)
+    shift = side.shifts[k] + side.offset
+    g_now = _rolled_gap(wheel, rail, side.radius, y_w, shift, u_now, theta)[0]
+    g_new = _rolled_gap(wheel, rail, side.radius, y_w, shift, u_new, theta)[0]
+    return not g_now <= g_new
+
+
+@njit(cache=True, nogil=True)
+def _near_changeover(u, reach):
+    """Shifts within ``reach`` rows of one whose contact point moves by more than half a
+    millimetre to the next: where a roll may move a two-point contact's change-over."""
+    n = u.size
+    moved = np.zeros(n, np.bool_)
+    for i in range(n - 1):
+        if abs(u[i + 1] - u[i]) > 0.5:
+            moved[i] = moved[i + 1] = True
+    near = np.zeros(n, np.bool_)
+    for i in range(n):
+        if moved[i]:
+            near[max(0, i - reach):min(n, i + reach + 1)] = True
+    return near
+
+
+@njit(cache=True, nogil=True)
+def _roll_steps(right, left, y_w, act, phi, lo, hi, u_r, u_l, steps, step_limit, settled_mm,
+                settled_rad):
+    """Joint Newton steps on both contact points and the roll angle of the shifts ``act``
+    (in the right side's order; the left side's shift of displacement k is n - 1 - k), the
+    roll kept inside its bracket ``[lo, hi]`` of ``F(phi) = g_r(phi) - g_l(-phi)``, which
+    falls with phi; the gap's minimum over u is predicted as ``g - g'^2 / (2 g'')``. Updates
+    phi, lo, hi, u_r, u_l in place and returns which shifts have settled (``|F| <
+    settled_mm`` or a bracket narrower than ``settled_rad``, F falling)."""
+    n = phi.size
+    wheel_r, rail_r = _profiles(right)
+    wheel_l, rail_l = _profiles(left)
+    shifts_r, shifts_l = right.shifts, left.shifts
+    settled = np.empty(act.size, np.bool_)
+    for j in range(act.size):
+        k = act[j]
+        kl = n - 1 - k
+        shift_r, shift_l = shifts_r[k] + right.offset, shifts_l[kl] + left.offset
+        p, a, b, ur, ul = phi[k], lo[k], hi[k], u_r[k], u_l[kl]
+        residual, falling = np.nan, False
+        for _ in range(steps):
+            g, g1, g2, dg_r = _rolled_gap(wheel_r, rail_r, right.radius, y_w, shift_r, ur, p)[:4]
+            ur, g_r = _newton(ur, g, g1, g2, right.u_min, right.u_max, step_limit)
+            g, g1, g2, dg_l = _rolled_gap(wheel_l, rail_l, left.radius, y_w, shift_l, ul, -p)[:4]
+            ul, g_l = _newton(ul, g, g1, g2, left.u_min, left.u_max, step_limit)
+            residual = g_r - g_l
+            slope = dg_r + dg_l  # d/dphi of g_r(phi) - g_l(-phi)
+            if residual > 0:
+                a = _max(a, p)
+            if residual < 0:
+                b = _min(b, p)
+            falling = slope < 0
+            newton = p - residual / slope if falling else p
+            p = newton if falling and a <= newton <= b else 0.5 * (a + b)
+        phi[k], lo[k], hi[k], u_r[k], u_l[kl] = p, a, b, ur, ul
+        settled[j] = (abs(residual) < settled_mm or b - a < settled_rad) and falling
+    return settled
+
+
+@njit(cache=True, nogil=True)
+def roll_contact(right, left, y_w, span, limit_rad, newton_steps, newton_steps_after, searches,
+                 changeover_rows, settled_mm, settled_rad, research_rad, reach_mm, step_limit):
+    """The roll iteration of :mod:`pipeline.roll` for all displacements: roll angles and
+    both sides' contact points.
+
+    The grid search without roll gives each side's first contact points; then, up to
+    ``searches`` times, joint Newton steps (:func:`_roll_steps`) on the shifts still
+    iterating, followed by a search for a lower contact point elsewhere: the first time over
+    the whole profile with the gap linearised in the roll, on the rows within
+    ``changeover_rows`` of a contact change-over; later exactly, at the points ``span``
+    about the current contact point, on the shifts that have not settled or whose roll moved
+    by more than ``research_rad`` since their last search. A shift whose contact point moved
+    starts again with the full bracket; the iteration ends when no shift is left.
+
+    Parameters
+    ----------
+    right, left : RollSide
+        The sides; the left side's shifts are the displacements' negatives in reverse order.
+    y_w : float
+        Lateral distance from the wheelset centre to each wheel profile origin, mm.
+    span : ndarray
+        Points of the rolled searches in units of their reach, -1 .. 1.
+    limit_rad, newton_steps, newton_steps_after, searches, changeover_rows, settled_mm,
+    settled_rad, research_rad, reach_mm, step_limit
+        The constants of :mod:`pipeline.roll` (``ROLL_LIMIT_RAD`` ... ``NEWTON_STEP_MM``).
+
+    Returns
+    -------
+    phi : ndarray
+        Roll angle per displacement, rad (positive lowers the right wheel).
+    u_r, u_l : ndarray
+        Wheel contact points, mm, each side in its own shifts' order.
+    ok_r, ok_l : ndarray of bool
+        Whether a search found each side's point inside both profiles.
+    """
+    n = right.shifts.size
+    u_r, ok_r = _grid_candidates(right)
+    u_l, ok_l = _grid_candidates(left)
+    phi = np.zeros(n)
+    lo = np.full(n, -limit_rad)
+    hi = np.full(n, limit_rad)
+    searched = np.zeros(n)  # the roll angle of each shift's last grid search
+    act = np.arange(n)  # the shifts still iterating
+    steps = newton_steps
+    for search in range(searches):
+        settled = _roll_steps(right, left, y_w, act, phi, lo, hi, u_r, u_l, steps,
+                              step_limit, settled_mm, settled_rad)
+        keep = np.zeros(n, np.bool_)  # the shifts to iterate on next
+        for j in range(act.size):
+            keep[act[j]] = not settled[j]
+        if search == 0:
+            # Two-point contacts change over at small rolls: search the whole profile.
+            near = _near_changeover(u_r, changeover_rows) | \
+                _near_changeover(u_l, changeover_rows)[::-1]
+            for k in np.flatnonzero(near):
+                kl = n - 1 - k
+                c_r, t_r = _linearised_candidate(right, k, phi[k])
+                c_l, t_l = _linearised_candidate(left, kl, -phi[k])
+                take_r = _take(right, y_w, k, phi[k], u_r[k], c_r, t_r)
+                take_l = _take(left, y_w, kl, -phi[k], u_l[kl], c_l, t_l)
+                if take_r:
+                    u_r[k] = c_r
+                if take_l:
+                    u_l[kl] = c_l
+                if take_r or take_l:  # F was bracketed with the old points' gaps
+                    lo[k], hi[k], keep[k] = -limit_rad, limit_rad, True
+            act = np.flatnonzero(keep)
+            continue
+        rows = np.zeros(n, np.bool_)
+        for j in range(act.size):
+            k = act[j]
+            rows[k] = not settled[j] or abs(phi[k] - searched[k]) > research_rad
+        if not rows.any():
+            break
+        for k in np.flatnonzero(rows):
+            kl = n - 1 - k
+            searched[k] = phi[k]
+            c_r, t_r = _rolled_candidate(right, y_w, k, phi[k], u_r[k], span, reach_mm)
+            c_l, t_l = _rolled_candidate(left, y_w, kl, -phi[k], u_l[kl], span, reach_mm)
+            # Keep the current point unless the search found a lower gap elsewhere.
+            take_r = _take(right, y_w, k, phi[k], u_r[k], c_r, t_r)
+            take_l = _take(left, y_w, kl, -phi[k], u_l[kl], c_l, t_l)
+            if take_r:
+                u_r[k] = c_r
+            if take_l:
+                u_l[kl] = c_l
+            ok_r[k] |= t_r
+            ok_l[kl] |= t_l
+            if take_r or take_l:
+                lo[k], hi[k], keep[k] = -limit_rad, limit_rad, True
+        # Iterate on where the contact moved or the roll has not settled; a settled shift
+        # whose search found nothing lower is done.
+        act = np.flatnonzero(keep)
+        if act.size == 0:
+            break
+        steps = newton_steps_after
+    return phi, u_r, u_l, ok_r, ok_l
+
+
+@njit(cache=True, nogil=True)
+def rolled_contact_points(side, y_w, u, theta):
+    """At each shift k's wheel point ``u[k]`` with the wheel rolled by ``theta[k]``: the gap
+    (the wheelset's sink to contact), the rail point, the rail's z and slope there and the
+    wheel's z, mm (:func:`_rolled_gap`)."""
+    wheel, rail = _profiles(side)
+    shifts = side.shifts
+    n = u.size
+    g, v, z_rail, slope, z_wheel = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                                    np.empty(n))
+    for k in range(n):
+        g[k], _, _, _, v[k], z_rail[k], slope[k], z_wheel[k] = _rolled_gap(
+            wheel, rail, side.radius, y_w, shifts[k] + side.offset, u[k], theta[k])
+    return g, v, z_rail, slope, z_wheel
