@@ -316,8 +316,9 @@ def _newton(u, g, g1, g2, u_min, u_max, step_limit):
 
 @njit(cache=True, nogil=True)
 def _grid_candidates(side):
-    """Wheel point u of each shift's grid minimum of the gap without roll, and whether it
-    lies inside both profiles (:func:`grid_minima`, the search of the contact without roll)."""
+    """Wheel point u of each shift's grid minimum of the gap without roll, whether it lies
+    inside both profiles, and its grid index (:func:`grid_minima`, the search of the
+    contact without roll)."""
     v, shifts, offset = side.v, side.shifts, side.offset
     index, gap = grid_minima(side.grid_z, side.z_wheel, shifts.size, side.m)
     u = np.empty(shifts.size)
@@ -326,29 +327,94 @@ def _grid_candidates(side):
         i = index[k]
         u[k] = v[i] - shifts[k] - offset
         touching[k] = np.isfinite(gap[k]) and 0 < i < v.size - 1
-    return u, touching
+    return u, touching, index
 
 
 @njit(cache=True, nogil=True)
-def _linearised_candidate(side, k, theta):
-    """Wheel point u of the grid minimum of shift k's gap over the whole profile with its
-    change linearised in the roll theta (float32, ``gap - theta lever``), and whether it lies
-    inside both profiles. The first of equal minima, and the first NaN if any, as
-    ``np.argmin``."""
-    grid_z, z_wheel, lever = side.grid_z, side.z_wheel, side.lever
+def _block_bounds(side):
+    """What bounds the linearised gap of a grid block from below: each block's lowest rail
+    z, and for each window of :data:`BLOCK` wheel grid points (by its first point) the
+    wheel's highest z and the largest and smallest lever."""
+    grid_z = side.grid_z
     n = grid_z.size
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    rail_min = np.empty(n_blocks, np.float32)
+    for b in range(n_blocks):
+        rail_min[b] = grid_z[b * BLOCK:min(n, (b + 1) * BLOCK)].min()
+    lever_min = _block_maxima(-side.lever, BLOCK)
+    for i in range(lever_min.size):
+        lever_min[i] = -lever_min[i]
+    return (rail_min, _block_maxima(side.z_wheel, BLOCK), _block_maxima(side.lever, BLOCK),
+            lever_min)
+
+
+@njit(cache=True, nogil=True)
+def _linearised_gap_scan(side, k, theta):
+    """:func:`_linearised_candidate` by a scan of the whole row: the first of equal minima,
+    and the first NaN if any, as ``np.argmin``."""
+    grid_z, z_wheel, lever = side.grid_z, side.z_wheel, side.lever
     offset = (side.shifts.size - 1 - k) * side.m
     t = np.float32(theta)
     best = np.float32(np.inf)
     at = 0
-    for j in range(n):
+    for j in range(grid_z.size):
         g = (grid_z[j] - z_wheel[offset + j]) - t * lever[offset + j]
         if np.isnan(g):
-            best, at = g, j
-            break
+            return j, g
         if j == 0 or g < best:
             best, at = g, j
-    touching = np.isfinite(best) and 0 < at < n - 1
+    return at, best
+
+
+@njit(cache=True, nogil=True)
+def _linearised_candidate(side, bounds, k, theta, first):
+    """Wheel point u of the grid minimum of shift k's gap over the whole profile with its
+    change linearised in the roll theta (float32, ``gap - theta lever``), and whether it lies
+    inside both profiles.
+
+    The first of equal minima, as ``np.argmin`` over the row, found block by block from the
+    block ``first`` on (that of the minimum without roll), a block skipped where a lower
+    bound of its gaps exceeds the best gap so far: its lowest rail z less the wheel's
+    highest z, less the largest ``theta lever`` over it (``bounds``, :func:`_block_bounds`;
+    rounding is monotone, so the bound holds in float32). A NaN gap (an infinite lever)
+    falls back to :func:`_linearised_gap_scan`.
+    """
+    grid_z, z_wheel, lever = side.grid_z, side.z_wheel, side.lever
+    rail_min, wheel_max, lever_max, lever_min = bounds
+    n = grid_z.size
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    full = n // BLOCK
+    offset = (side.shifts.size - 1 - k) * side.m
+    t = np.float32(theta)
+    extreme = lever_max if t >= 0 else lever_min  # where t lever is largest
+    best = np.float32(np.inf)
+    at = 0
+    for visit in range(n_blocks + 1):
+        if visit == 0:
+            b = first
+        else:
+            b = visit - 1
+            if b == first:
+                continue
+        if b < full:
+            w = offset + b * BLOCK
+            if (rail_min[b] - wheel_max[w]) - t * extreme[w] > best:
+                continue
+        for j in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            g = (grid_z[j] - z_wheel[offset + j]) - t * lever[offset + j]
+            if np.isnan(g):
+                at, best = _linearised_gap_scan(side, k, theta)
+                return _candidate_at(side, k, at, best)
+            if g < best or (g == best and j < at):
+                best, at = g, j
+    return _candidate_at(side, k, at, best)
+
+
+@njit(cache=True, nogil=True)
+def _candidate_at(side, k, at, gap):
+    """Wheel point u of grid point ``at`` at shift k, and whether it lies inside both
+    profiles (a finite gap, not at an end of the grid)."""
+    touching = np.isfinite(gap) and 0 < at < side.v.size - 1
     return side.v[at] - side.shifts[k] - side.offset, touching
 
 
@@ -484,8 +550,9 @@ def roll_contact(right, left, y_w, span, limit_rad, newton_steps, newton_steps_a
         Whether a search found each side's point inside both profiles.
     """
     n = right.shifts.size
-    u_r, ok_r = _grid_candidates(right)
-    u_l, ok_l = _grid_candidates(left)
+    u_r, ok_r, index_r = _grid_candidates(right)
+    u_l, ok_l, index_l = _grid_candidates(left)
+    bounds_r, bounds_l = _block_bounds(right), _block_bounds(left)
     phi = np.zeros(n)
     lo = np.full(n, -limit_rad)
     hi = np.full(n, limit_rad)
@@ -504,8 +571,10 @@ def roll_contact(right, left, y_w, span, limit_rad, newton_steps, newton_steps_a
                 _near_changeover(u_l, changeover_rows)[::-1]
             for k in np.flatnonzero(near):
                 kl = n - 1 - k
-                c_r, t_r = _linearised_candidate(right, k, phi[k])
-                c_l, t_l = _linearised_candidate(left, kl, -phi[k])
+                c_r, t_r = _linearised_candidate(right, bounds_r, k, phi[k],
+                                                 index_r[k] // BLOCK)
+                c_l, t_l = _linearised_candidate(left, bounds_l, kl, -phi[k],
+                                                 index_l[kl] // BLOCK)
                 take_r = _take(right, y_w, k, phi[k], u_r[k], c_r, t_r)
                 take_l = _take(left, y_w, kl, -phi[k], u_l[kl], c_l, t_l)
                 if take_r:
