@@ -24,7 +24,14 @@ distance from the wheelset centre to the wheel profile origin, ``R`` the nominal
 the rotated wheel and the rail is the height by which the wheelset must sink to touch; the
 roll makes ``G_right(phi) = G_left(-phi)``. ``dG/dtheta`` is the partial derivative at the
 contact point (envelope theorem), close to the lever arm of about -750 mm on each side, so
-Newton's method converges in a few steps, for all displacements at once.
+Newton's method converges in a few steps.
+
+The iteration (:func:`pipeline.compiled.roll_contact`) runs in compiled loops, displacement
+by displacement: the grid search without roll for each side's first contact points, joint
+Newton steps on both contact points and the roll angle inside a bracket, then searches for
+a lower contact point elsewhere, over the whole profile with the gap linearised in the roll
+near contact change-overs, later with the exact rolled gap about the current point, until
+every displacement has settled.
 """
 
 from __future__ import annotations

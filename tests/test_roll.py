@@ -155,3 +155,30 @@ def test_batch_pair_with_roll_and_the_compare_figure(mbench, tmp_path):
     path = pair_figure(mbench, plain.table, plain.curve, tmp_path / "f.png",
                        compare=(table, curve, "with roll"))
     assert path.stat().st_size > 10_000
+
+
+def test_pruned_whole_profile_search_finds_the_argmin_of_the_linearised_gap(mbench):
+    """The search near contact change-overs skips grid blocks by a float32 lower bound: it
+    must find what ``np.argmin`` finds over the whole linearised gap row, the first of equal
+    minima, for every shift of both sides and rolls of either sign (the flange shifts'
+    rolls reach several mrad)."""
+    from pipeline.compiled import BLOCK, _block_bounds, _linearised_candidate
+    from pipeline.roll import _side
+
+    y = 0.1 * np.arange(-100, 101)
+    y_w = wheel_origin_from_centre_mm(mbench)
+    for name, shifts in (("right", y), ("left", -y[::-1])):
+        side = _side(mbench, name, shifts, y_w)
+        bounds = _block_bounds(side)
+        n_shift, n = shifts.size, side.v.size
+        rows = np.arange(n_shift)[:, None]
+        start = (n_shift - 1 - rows) * side.m + np.arange(n)
+        gap0 = side.grid_z - side.z_wheel[start]
+        first = np.argmin(gap0, axis=1) // BLOCK
+        for theta in (-0.05, -3e-3, -1e-4, 0.0, 2e-4, 5e-3, 0.05):
+            gap = gap0 - np.float32(theta) * side.lever[start]
+            i = np.argmin(gap, axis=1)
+            expected = side.v[i] - shifts - side.offset
+            found = [_linearised_candidate(side, bounds, k, theta, first[k])[0]
+                     for k in range(n_shift)]
+            assert np.array_equal(found, expected), (name, theta)
