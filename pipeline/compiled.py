@@ -10,6 +10,10 @@ The arithmetic is that of the array code, to the bit: the same float32 gap grid 
 same (first) minimum, PPoly's interval rule and summation order for the splines
 (:class:`pipeline.profiles.base.CubicEvaluator`), the same Newton steps and clipping. The
 callers' tests pin the numbers of the array code this replaced.
+
+The last section holds the whole iteration of the contact with wheelset roll
+(:func:`roll_contact`, for :mod:`pipeline.roll`), displacement by displacement, on the same
+terms.
 """
 
 from __future__ import annotations
@@ -447,8 +451,8 @@ def _rolled_candidate(side, y_w, k, theta, around, span, reach_mm):
 @njit(cache=True, nogil=True)
 def _take(side, y_w, k, theta, u_now, u_new, touching):
     """Whether a searched point u_new replaces the current contact point u_now of shift k
-    (roll theta): it lies inside both profiles and its rolled gap is not higher (or either
-    is NaN)."""
+    (roll theta): it lies inside both profiles and its rolled gap is lower, or either gap is
+    NaN."""
     if not touching:
         return False
     wheel, rail = _profiles(side)
