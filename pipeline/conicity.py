@@ -39,6 +39,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from pipeline import conicity_kernels as kernels
+
 METHODS = ("klingel", "regression", "harmonic", "integration")
 #: Ratio of the two half-widths of the oscillation above which the regression uses two lines.
 ASYMMETRY_LIMIT = 1.5
@@ -86,26 +88,21 @@ class ConicityCurve:
 
 
 class _PiecewiseLinear:
-    """delta-r linear between its points, with its exact antiderivative P."""
+    """delta-r linear between its points, with its exact antiderivative P.
+
+    On a uniform grid (a contact table's) a point's cell follows from one division, checked
+    against its neighbouring grid points: the cell bisection would find. Steps equal within
+    0.2 / n of a step keep every point within a fifth of a step of its grid position;
+    ``inverse_step`` is 1 / step there, 0 on other grids.
+    """
 
     def __init__(self, y_mm, delta_r_mm):
-        self.y = y_mm
-        self.d = delta_r_mm
-        dy = np.diff(y_mm)
-        self.slope = np.diff(delta_r_mm) / dy
-        self.half_slope = 0.5 * self.slope  # the t^2 coefficient of P in each cell
-        self.P = np.concatenate(([0.0], np.cumsum(0.5 * (delta_r_mm[1:] + delta_r_mm[:-1])
-                                                   * dy)))
-        # On a uniform grid (a contact table's) a point's cell follows from one division,
-        # checked against its two neighbouring grid points: the cell bisection would find.
-        # Steps equal within 0.2 / n of a step keep every point within a fifth of a step
-        # of its grid position.
-        self._inverse_step = None
-        n = dy.size
-        if n >= 2:
-            step = (y_mm[-1] - y_mm[0]) / n
-            if step > 0 and np.ptp(dy) < 0.2 * step / n:
-                self._inverse_step = 1.0 / step
+        self.y = np.ascontiguousarray(y_mm, dtype=float)
+        self.d = np.ascontiguousarray(delta_r_mm, dtype=float)
+        self.slope, self.half_slope, self.P, self.inverse_step = kernels.piecewise(self.y,
+                                                                                   self.d)
+        # half_slope: the t^2 coefficient of P in each cell
+        self._inverse_step = self.inverse_step if self.inverse_step > 0 else None
 
     def _cell(self, y):
         last = self.y.size - 2
@@ -131,40 +128,6 @@ class _PiecewiseLinear:
                         self.y.size - 2).astype(np.intp)
         t = y - self.y.take(k)
         return self.P.take(k) + t * (self.d.take(k) + self.half_slope.take(k) * t)
-
-    def level_crossing(self, energy, cell):
-        """y in grid cell ``cell`` where P equals ``energy`` (P monotone there)."""
-        return self.crossing_in(cell)(energy)
-
-    def crossing_in(self, cell):
-        """:meth:`level_crossing` in the cells ``cell`` as a function of the energy alone:
-        an iteration that keeps its cells does what depends on them only once."""
-        a = self.half_slope[cell]
-        b = self.d[cell]
-        p = self.P[cell]
-        y0 = self.y[cell]
-        h = self.y[cell + 1] - y0
-        b2, a4, h_tol = b * b, 4 * a, h + 1e-12
-        sign = np.where(b >= 0, 1.0, -1.0)  # of the root that avoids cancellation
-        a_known = a != 0
-        b_known = b != 0
-        linear = not a_known.all()
-
-        def crossing(energy):
-            # The root in [0, h] of a t^2 + b t + c; the divisions only where they are
-            # defined, so that no caller needs to silence numpy.
-            c = p - energy
-            q = -0.5 * (b + sign * np.sqrt(np.maximum(b2 - a4 * c, 0.0)))
-            t1 = np.divide(c, q, out=np.zeros_like(c), where=q != 0)
-            if linear:
-                t2 = np.divide(-c, b, out=np.zeros_like(c), where=b_known)
-                t2 = np.divide(q, a, out=t2, where=a_known)
-            else:
-                t2 = q / a
-            t = np.where((t1 >= -1e-12) & (t1 <= h_tol), t1, t2)
-            return y0 + t.clip(0.0, h)
-
-        return crossing
 
 
 def equivalent_conicity(y_mm, delta_r_mm, yhat_mm=None, method="klingel", e_mm=1500.0,
@@ -264,188 +227,42 @@ def _turning_points(f, yhat):
     turning points are the first points either side of the well where P reaches E (the
     wheelset starts from rest there), so the amplitude grows with E. The grid levels of P
     bracket each wanted amplitude within one cell per side. P is quadratic in each cell, so
-    the energy at which the two turning points are 2 yhat apart solves a quadratic
-    (:func:`_equal_level`); where that root does not give the width to 1e-12 mm (a turning
-    point at a cell end, a jump of the width) a safeguarded Newton iteration on E
-    (:func:`_newton_energy`) finishes the job.
+    the energy at which the two turning points are 2 yhat apart solves a quadratic; where
+    that root does not give the width to 1e-12 mm (a turning point at a cell end, a jump of
+    the width) a safeguarded Newton iteration on E (at most 8 steps, kept inside the
+    bracket) finishes the job. Where the width jumps past an amplitude (the energy crosses
+    a barrier of the potential), the oscillation at the jump is taken if the dip it crosses
+    is shallow (:data:`JUMP_DEPTH_SHARE`, :data:`JUMP_DEPTH_CONICITY`: a wiggle of a measured,
+    nearly flat delta-r); a deep one is another well (negative conicity at the centre, as on
+    hollow-worn wheels), and the amplitudes inside the jump belong to no oscillation (NaN).
+    Compiled, one amplitude at a time: :func:`pipeline.conicity_kernels.turning_points`.
+
+    Returns
+    -------
+    y_min, y_max : ndarray
+        Turning points, mm (NaN: no oscillation of that amplitude).
+    flat, covered : ndarray of bool
+        delta-r zero over more than 2 yhat; the amplitude within the delta-r range.
     """
-    bottom = int(np.argmin(f.P))
-    right_env = np.maximum.accumulate(f.P[bottom:])
-    left_env = np.maximum.accumulate(f.P[:bottom + 1][::-1])
-    p_bottom = f.P[bottom]
-    e_max = min(right_env[-1], left_env[-1])
-
-    def cells(energy):
-        j = right_env.searchsorted(energy, side="left")
-        k = left_env.searchsorted(energy, side="left")
-        return bottom - k, bottom + j - 1
-
-    def width(crossing, energy):
-        """Both turning points in one pass over their cells (left ones first), and the
-        width between them."""
-        both = crossing(np.concatenate((energy, energy)))
-        return both, both[energy.size:] - both[:energy.size]
-
-    levels = np.unique(np.concatenate((right_env, left_env)))
-    levels = levels[(levels > p_bottom) & (levels <= e_max)]
-    if levels.size == 0:  # no well: delta-r has no zero crossing with a restoring slope
-        nothing = np.full(yhat.shape, np.nan)
-        return nothing, nothing, np.zeros(yhat.shape, bool), np.zeros(yhat.shape, bool)
-    level_width = width(f.crossing_in(np.concatenate(cells(levels))), levels)[1]
-    flat_width = _flat_width(f.y, f.d, bottom)
-    flat = 2 * yhat <= flat_width + 1e-12
-
-    idx = np.searchsorted(level_width, 2 * yhat, side="left")
-    reachable = (idx < levels.size) & ~flat
-    idx = np.minimum(idx, levels.size - 1)
-    hi = levels[idx]
-    lo = np.where(idx > 0, levels[np.maximum(idx - 1, 0)], p_bottom)
-    w_hi = level_width[idx]
-    w_lo = np.where(idx > 0, level_width[np.maximum(idx - 1, 0)], flat_width)
-    left_cell, right_cell = cells(hi)  # the cells stay while E moves inside its bracket
-    crossing = f.crossing_in(np.concatenate((left_cell, right_cell)))
-    twice = 2 * yhat
-    n = yhat.size
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # The energy at which the two turning points are 2 yhat apart, in closed form; the
-        # turning points from it as everywhere else, and kept where they are 2 yhat apart.
-        energy = _equal_level(f, left_cell, right_cell, twice)
-        both, w = width(crossing, energy)
-        # Not at the bracket's lower end where the width jumps there (the limit from above
-        # is no oscillation: the iteration below decides).
-        jump_end = (energy <= lo) & (twice - w_lo > 1e-12)
-        solved = reachable & ~jump_end & (energy <= hi) & (np.abs(w - twice) <= 1e-12)
-        rest = np.flatnonzero(reachable & ~solved)
-        if rest.size:  # a turning point at a cell end, or a jump of the width: iterate
-            sub = np.concatenate((rest, n + rest))
-            e_rest, lo[rest], hi[rest], both[sub] = _newton_energy(
-                f.crossing_in(np.concatenate((left_cell, right_cell))[sub]), f,
-                lo[rest], hi[rest], w_lo[rest], w_hi[rest], twice[rest])
-            energy[rest] = e_rest
-            w = both[n:] - both[:n]
-    a, b = both[:n], both[n:]
-    exists = reachable & (np.abs(w - 2 * yhat) <= 1e-3)
-    jumped = np.flatnonzero(reachable & ~exists)  # rare: only these need the slower check
-    if jumped.size:
-        exists[jumped] = _shallow_jump(f, lo[jumped], hi[jumped], energy[jumped], yhat[jumped])
-    return np.where(exists, a, np.nan), np.where(exists, b, np.nan), flat, reachable | flat
-
-
-def _equal_level(f, left_cell, right_cell, twice):
-    """The energy at which P has the same value at y in ``left_cell`` and at y + ``twice``
-    in ``right_cell``: with both cells' quadratics ``P = p + d t + q t^2`` and
-    ``delta = y_left + twice - y_right``, the left point's ``s`` solves
-    ``(q_l - q_r) s^2 + (d_l - d_r - 2 q_r delta) s + p_l - p_r - d_r delta - q_r delta^2 = 0``;
-    NaN where neither root lies in both cells."""
-    y_l, y_r = f.y[left_cell], f.y[right_cell]
-    h_l, h_r = f.y[left_cell + 1] - y_l, f.y[right_cell + 1] - y_r
-    p_l, d_l, q_l = f.P[left_cell], f.d[left_cell], f.half_slope[left_cell]
-    d_r, q_r = f.d[right_cell], f.half_slope[right_cell]
-    delta = y_l + twice - y_r
-    a = q_l - q_r
-    b = d_l - d_r - 2 * q_r * delta
-    c = p_l - f.P[right_cell] - delta * (d_r + q_r * delta)
-    root = -0.5 * (b + np.where(b >= 0, 1.0, -1.0) * np.sqrt(np.maximum(b * b - 4 * a * c, 0.0)))
-    first = c / root  # the root that avoids cancellation, then the other (or the linear one)
-    second = np.where(a != 0, root / a, -c / b)
-    tol = 1e-9
-
-    def fits(s):
-        return (s >= -tol) & (s <= h_l + tol) & (s + delta >= -tol) & (s + delta <= h_r + tol)
-
-    s = np.where(fits(first), first, np.where(fits(second), second, np.nan)).clip(0.0, h_l)
-    return p_l + s * (d_l + q_l * s)
-
-
-def _newton_energy(crossing, f, lo, hi, w_lo, w_hi, twice):
-    """Safeguarded Newton iteration on the energy for the amplitudes ``twice / 2`` whose
-    energy lies in ``(lo, hi]`` (the turning points in the cells of ``crossing``), from
-    the width's linear interpolation between the bracket's ends. A converged amplitude
-    keeps its energy while others iterate. Returns energy, lo, hi and both turning points
-    (left ones first)."""
-    n = twice.size
-    share = np.clip((twice - w_lo) / (w_hi - w_lo), 0.0, 1.0)
-    energy = lo + np.nan_to_num(share, nan=0.5) * (hi - lo)
-    for _ in range(8):
-        both = crossing(np.concatenate((energy, energy)))
-        error = both[n:] - both[:n] - twice
-        done = np.abs(error) <= 1e-12
-        if done.all():
-            return energy, lo, hi, both
-        too_wide = error > 0
-        hi = np.where(too_wide & ~done, energy, hi)
-        lo = np.where(too_wide | done, lo, energy)
-        slowness = 1.0 / f.delta_r(both)
-        newton = energy - error / (slowness[n:] - slowness[:n])
-        inside = (newton > lo) & (newton < hi)  # False for NaN and infinite steps too
-        energy = np.where(done, energy, np.where(inside, newton, 0.5 * (lo + hi)))
-    return energy, lo, hi, crossing(np.concatenate((energy, energy)))
-
-
-def _shallow_jump(f, e_below, e_above, energy, yhat):
-    """True where the width's jump at ``energy`` crosses only a shallow dip of the potential.
-
-    As the energy passes the top of a barrier, a turning point jumps across the next dip of
-    the potential. A dip shallower than :data:`JUMP_DEPTH_SHARE` of the oscillation's energy
-    (a wiggle of a measured, nearly flat delta-r) is bridged: the oscillation at the jump is
-    taken. A deep one is another well of the potential (negative conicity at the centre, as
-    on hollow-worn wheels): the amplitudes inside the jump belong to no oscillation.
-    """
-    out = np.zeros(energy.shape, bool)
-    bottom = np.min(f.P)
-    for i, (lo, hi, e, amplitude) in enumerate(zip(e_below, e_above, energy, yhat)):
-        a_lo, b_lo = _crossings(f, lo)
-        a_hi, b_hi = _crossings(f, hi)
-        if not np.all(np.isfinite([a_lo, b_lo, a_hi, b_hi])):
-            continue
-        stretch = ((f.y >= a_hi) & (f.y <= a_lo)) | ((f.y >= b_lo) & (f.y <= b_hi))
-        depth = e - np.min(f.P[stretch]) if stretch.any() else 0.0
-        out[i] = depth <= max(JUMP_DEPTH_SHARE * (e - bottom),
-                              JUMP_DEPTH_CONICITY * amplitude**2)
-    return out
-
-
-def _crossings(f, energy):
-    """Turning points at ``energy`` around the potential's lowest point (NaN beyond range)."""
-    bottom = int(np.argmin(f.P))
-    right = np.nonzero(f.P[bottom:] >= energy)[0]
-    left = np.nonzero(f.P[:bottom + 1][::-1] >= energy)[0]
-    if right.size == 0 or left.size == 0 or right[0] == 0 or left[0] == 0:
-        return np.nan, np.nan
-    return (f.level_crossing(np.array([energy]), np.array([bottom - left[0]]))[0],
-            f.level_crossing(np.array([energy]), np.array([bottom + right[0] - 1]))[0])
-
-
-def _flat_width(y, d, bottom):
-    """Width of the stretch around index ``bottom`` where delta-r is zero, mm."""
-    if not abs(d[bottom]) <= FLAT_MM:
-        return 0.0
-    zero = np.abs(d) <= FLAT_MM
-    if not zero[bottom]:
-        return 0.0
-    lo = bottom - np.argmin(zero[:bottom + 1][::-1]) + 1 if not zero[:bottom + 1].all() else 0
-    hi = bottom + np.argmin(zero[bottom:]) - 1 if not zero[bottom:].all() else d.size - 1
-    return y[hi] - y[lo]
+    return kernels.turning_points(f.y, f.d, f.slope, f.half_slope, f.P,
+                                  f.inverse_step, np.ascontiguousarray(yhat, dtype=float),
+                                  FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY)
 
 
 def _wavelength_integral(f, y_min, y_max):
     """``integral dy / sqrt(E - P(y))`` from y_min to y_max, for each amplitude.
 
     With ``y = m - h cos(theta)`` the end-point singularities cancel against ``sin(theta)``;
-    the integrand is then smooth enough for the Gauss-Chebyshev (midpoint-in-theta) rule.
+    the integrand is then smooth enough for the Gauss-Chebyshev (midpoint-in-theta) rule
+    (:data:`QUADRATURE_NODES` nodes, summed pairwise as ``np.sum`` does). Compiled:
+    :func:`pipeline.conicity_kernels.wavelength_integral`.
     """
-    n = QUADRATURE_NODES
-    cos, sin = _midpoint_nodes(n)
-    mid = 0.5 * (y_max + y_min)[:, None]
-    half = 0.5 * (y_max - y_min)[:, None]
-    y = mid - half * cos
-    # P at the nodes and at both turning points in one pass over the cells.
-    p = f.potential(np.concatenate((y.ravel(), y_min, y_max)))
-    at_nodes, at_min, at_max = p[:y.size].reshape(y.shape), *np.split(p[y.size:], 2)
-    energy = 0.5 * (at_min + at_max)[:, None]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        integrand = sin / np.sqrt(np.maximum(energy - at_nodes, 0.0))
-    return np.pi / n * half[:, 0] * np.sum(integrand, axis=1)
+    cos, sin = _midpoint_nodes(QUADRATURE_NODES)
+    # On few points the cells come from bisection, on many from the uniform grid's division
+    # (a point a rounding error past its cell's end has the same P from either cell).
+    small = y_min.size * (QUADRATURE_NODES + 2) < 400
+    return kernels.wavelength_integral(f.y, f.d, f.half_slope, f.P, f.inverse_step,
+                                       y_min, y_max, cos, sin, small)
 
 
 @lru_cache(maxsize=None)

@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 #: itself (``__version__``).
 RANKS = {
     "": 0, "errors": 0,
-    "storage": 1, "profiles": 1, "compiled": 1,
+    "storage": 1, "profiles": 1, "compiled": 1, "conicity_kernels": 1,
     "io": 2,
     "measurement": 3,
     "contact": 4, "conicity": 4, "limits": 4, "service_limits": 4, "forecast": 4,
