@@ -183,14 +183,14 @@ def equivalent_conicity(y_mm, delta_r_mm, yhat_mm=None, method="klingel", e_mm=1
     y, d = _defined_block(np.asarray(y_mm, dtype=float), np.asarray(delta_r_mm, dtype=float))
     yhat = _DEFAULT_YHAT if yhat_mm is None else np.asarray(yhat_mm, dtype=float)
     f = _PiecewiseLinear(y, d)
-    y_min, y_max, flat, covered = _turning_points(f, yhat)
-    stop = np.argmin(covered) if not covered.all() else covered.size
-    yhat, y_min, y_max, flat = yhat[:stop], y_min[:stop], y_max[:stop], flat[:stop]
-
-    integral = _wavelength_integral(f, y_min, y_max)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tan_klingel = np.where(flat, 0.0, np.pi**2 / integral**2)
-        wavelength_m = np.where(flat, np.inf, np.sqrt(2 * e_mm * r0_mm) * integral / 1000.0)
+    cos, sin = _midpoint_nodes(QUADRATURE_NODES)
+    # The Klingel curve, compiled: the turning points (_turning_points), the wavelength
+    # integral over [y_min, y_max] by the Gauss-Chebyshev rule (_midpoint_nodes).
+    y_min, y_max, flat, tan_klingel, wavelength_m = kernels.klingel(
+        f.y, f.d, f.slope, f.half_slope, f.P, f.inverse_step,
+        np.ascontiguousarray(yhat), cos, sin, FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY,
+        np.pi**2, float(np.sqrt(2 * e_mm * r0_mm)))
+    yhat = yhat[:y_min.size]
     if method == "klingel":
         tan = tan_klingel
     elif method == "regression":
@@ -249,25 +249,15 @@ def _turning_points(f, yhat):
                                   FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY)
 
 
-def _wavelength_integral(f, y_min, y_max):
-    """``integral dy / sqrt(E - P(y))`` from y_min to y_max, for each amplitude.
-
-    With ``y = m - h cos(theta)`` the end-point singularities cancel against ``sin(theta)``;
-    the integrand is then smooth enough for the Gauss-Chebyshev (midpoint-in-theta) rule
-    (:data:`QUADRATURE_NODES` nodes, summed pairwise as ``np.sum`` does). Compiled:
-    :func:`pipeline.conicity_kernels.wavelength_integral`.
-    """
-    cos, sin = _midpoint_nodes(QUADRATURE_NODES)
-    # On few points the cells come from bisection, on many from the uniform grid's division
-    # (a point a rounding error past its cell's end has the same P from either cell).
-    small = y_min.size * (QUADRATURE_NODES + 2) < 400
-    return kernels.wavelength_integral(f.y, f.d, f.half_slope, f.P, f.inverse_step,
-                                       y_min, y_max, cos, sin, small)
-
-
 @lru_cache(maxsize=None)
 def _midpoint_nodes(n):
-    """cos and sin of the ``n`` midpoint nodes ``theta = (k + 1/2) pi / n``."""
+    """cos and sin of the ``n`` midpoint nodes ``theta = (k + 1/2) pi / n``.
+
+    The wavelength integral ``integral dy / sqrt(E - P(y))`` from y_min to y_max takes
+    ``y = m - h cos(theta)``: the end-point singularities cancel against ``sin(theta)``, and
+    the integrand is then smooth enough for the Gauss-Chebyshev (midpoint-in-theta) rule
+    (:func:`pipeline.conicity_kernels.wavelength_integral`).
+    """
     theta = (np.arange(n) + 0.5) * np.pi / n
     nodes = np.cos(theta), np.sin(theta)
     for array in nodes:

@@ -475,21 +475,66 @@ def turning_points(y, d, slope, half_slope, p, inverse_step, yhat, flat_mm, dept
 def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, sin, small):
     """``integral dy / sqrt(E - P(y))`` from y_min to y_max for each amplitude, by the
     Gauss-Chebyshev rule in ``y = m - h cos(theta)`` (``pipeline.conicity.
-    _wavelength_integral``). ``small``: the array code's cells by bisection (few points)."""
+    wavelength integral of ``pipeline.conicity``). ``small``: the array code's cells by bisection (few points);
+    else, on a uniform grid, the division's cell alone (see :func:`potential`), in a loop
+    then the square roots and divisions in a loop the compiler turns into vector
+    instructions."""
     m = y_min.size
     nodes = cos.size
     divided = inverse_step > 0.0 and not small
     out = np.empty(m)
     integrand = np.empty(nodes)
     weight = np.pi / nodes
+    y0 = y[0]
+    last = float(y.size - 2)
     for i in range(m):
         a, b = y_min[i], y_max[i]
         mid = 0.5 * (b + a)
         half = 0.5 * (b - a)
         energy = 0.5 * (potential(y, d, half_slope, p, inverse_step, divided, a)
                         + potential(y, d, half_slope, p, inverse_step, divided, b))
-        for k in range(nodes):
-            at = potential(y, d, half_slope, p, inverse_step, divided, mid - half * cos[k])
-            integrand[k] = sin[k] / np.sqrt(_maximum(energy - at, 0.0))
+        if divided:
+            for k in range(nodes):
+                v = mid - half * cos[k]
+                x = (v - y0) * inverse_step
+                x = x if x >= 0.0 else 0.0  # NaN too, as np.fmax
+                x = x if x < last else last
+                j = int(x)
+                t = v - y[j]
+                gap = energy - (p[j] + t * (d[j] + half_slope[j] * t))
+                integrand[k] = gap if (gap > 0.0 or gap != gap) else 0.0  # np.maximum
+            for k in range(nodes):  # contiguous: vector square roots and divisions
+                integrand[k] = sin[k] / np.sqrt(integrand[k])
+        else:
+            for k in range(nodes):
+                at = potential(y, d, half_slope, p, inverse_step, False, mid - half * cos[k])
+                integrand[k] = sin[k] / np.sqrt(_maximum(energy - at, 0.0))
         out[i] = weight * half * pairwise_sum(integrand, 0, nodes)
     return out
+
+
+@njit(**_OPTIONS)
+def klingel(y, d, slope, half_slope, p, inverse_step, yhat, cos, sin, flat_mm, depth_share,
+            depth_conicity, pi_squared, scale):
+    """The Klingel curve up to the first amplitude the delta-r range does not cover: the
+    turning points (:func:`turning_points`), the wavelength integral
+    (:func:`wavelength_integral`), ``tan(gamma_e) = pi_squared / integral^2`` and the
+    wavelength ``scale * integral / 1000`` m (0 and inf where delta-r is flat). Returns
+    y_min, y_max, flat, tan(gamma_e) and the wavelength."""
+    y_min, y_max, flat, covered = turning_points(y, d, slope, half_slope, p, inverse_step,
+                                                 yhat, flat_mm, depth_share, depth_conicity)
+    stop = covered.size
+    for i in range(covered.size):
+        if not covered[i]:
+            stop = i
+            break
+    y_min, y_max, flat = y_min[:stop], y_max[:stop], flat[:stop]
+    small = stop * (cos.size + 2) < 400  # the array code's cells by bisection
+    integral = wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, sin,
+                                   small)
+    tan = np.empty(stop)
+    wavelength_m = np.empty(stop)
+    for i in range(stop):
+        tan[i] = 0.0 if flat[i] else pi_squared / (integral[i] * integral[i])
+        wavelength_m[i] = np.inf if flat[i] else scale * integral[i] / 1000.0
+    return y_min, y_max, flat, tan, wavelength_m
