@@ -351,42 +351,21 @@ def harmonic_conicity(y_mm, delta_r_mm, yhat_mm):
        Vehicle System Dynamics 48 (Suppl. 1), 2010, pp. 19-36.
     """
     f = _PiecewiseLinear(np.asarray(y_mm, float), np.asarray(delta_r_mm, float))
-    yhat = np.asarray(yhat_mm, float)
+    yhat = np.ascontiguousarray(yhat_mm, dtype=float)
+    # A safeguarded Newton iteration on y_c (a0 grows with y_c where delta-r does), all
+    # amplitudes together until each has converged, compiled.
+    tan, centre = kernels.harmonic(f.y, f.d, f.slope, f.inverse_step, yhat, _harmonic_nodes(),
+                                   40)
+    return tan, centre - yhat, centre + yhat
+
+
+@lru_cache(maxsize=None)
+def _harmonic_nodes():
+    """sin(phi) at the :data:`HARMONIC_NODES` midpoint nodes of phi in [0, 2 pi]."""
     phi = (np.arange(HARMONIC_NODES) + 0.5) * 2 * np.pi / HARMONIC_NODES
     sin = np.sin(phi)
-    lo = f.y[0] + yhat
-    hi = f.y[-1] - yhat
-    valid = lo < hi
-
-    def mean(centre):
-        return np.mean(f.delta_r(centre[:, None] + yhat[:, None] * sin), axis=1)
-
-    a_lo, a_hi = mean(lo), mean(hi)
-    valid &= (a_lo <= 0) & (a_hi >= 0)
-    centre = np.where(valid, 0.5 * (lo + hi), np.nan)
-    for _ in range(40):  # safeguarded Newton: a0 grows with y_c where delta-r does
-        if not valid.any():
-            break
-        nodes = np.where(valid, centre, 0.0)[:, None] + yhat[:, None] * sin
-        cell = f._cell(nodes)
-        a0 = np.mean(f.d[cell] + f.slope[cell] * (nodes - f.y[cell]), axis=1)
-        slope = np.mean(f.slope[cell], axis=1)
-        below = a0 < 0
-        lo = np.where(valid & below, centre, lo)
-        hi = np.where(valid & ~below, centre, hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            newton = centre - a0 / slope
-        inside = (newton >= lo) & (newton <= hi)
-        step = np.where(inside, newton, 0.5 * (lo + hi))
-        done = (np.abs(step - centre) < 1e-9) | (np.abs(a0) < 1e-12)
-        centre = np.where(valid, step, np.nan)
-        if done[valid].all():
-            break
-    nodes = np.where(valid, centre, 0.0)[:, None] + yhat[:, None] * sin
-    a1 = 2 * np.mean(f.delta_r(nodes) * sin, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tan = np.where(valid, a1 / (2 * yhat), np.nan)
-    return tan, centre - yhat, centre + yhat
+    sin.setflags(write=False)
+    return sin
 
 
 def integrated_conicity(y_mm, delta_r_mm, y_start_mm, e_mm=1500.0, r0_mm=460.0,

@@ -538,3 +538,93 @@ def klingel(y, d, slope, half_slope, p, inverse_step, yhat, cos, sin, flat_mm, d
         tan[i] = 0.0 if flat[i] else pi_squared / (integral[i] * integral[i])
         wavelength_m[i] = np.inf if flat[i] else scale * integral[i] / 1000.0
     return y_min, y_max, flat, tan, wavelength_m
+
+
+@njit(**_OPTIONS)
+def cell_checked(y, inverse_step, v):
+    """The cell of v as the array code finds it on many points: on a uniform grid the
+    division's cell, moved once down and once up against its neighbouring grid points, then
+    clipped; elsewhere bisection's (:func:`cell`)."""
+    last = y.size - 2
+    if not inverse_step > 0.0:
+        return cell(y, inverse_step, v)
+    x = (v - y[0]) * inverse_step
+    k = 0 if not x >= 0.0 else (last if x >= last else int(x))  # NaN: cell 0, as np.fmax
+    if v < y[k]:
+        k -= 1
+    if v >= y[k + 1]:
+        k += 1
+    return min(max(k, 0), last)
+
+
+@njit(**_OPTIONS)
+def _harmonic_mean(y, d, slope, inverse_step, centre, yhat, sin, values, slopes):
+    """Mean of delta-r (and of its slope) over ``centre + yhat sin(phi)`` at the nodes
+    ``sin``, summed pairwise as ``np.mean`` sums."""
+    n = sin.size
+    for k in range(n):
+        v = centre + yhat * sin[k]
+        j = cell_checked(y, inverse_step, v)
+        values[k] = d[j] + slope[j] * (v - y[j])
+        slopes[k] = slope[j]
+    return pairwise_sum(values, 0, n) / n, pairwise_sum(slopes, 0, n) / n
+
+
+@njit(**_OPTIONS)
+def harmonic(y, d, slope, inverse_step, yhat, sin, iterations):
+    """Harmonic linearisation (``pipeline.conicity.harmonic_conicity``): the centre where
+    the mean of delta-r over ``y_c + yhat sin(phi)`` is zero, by the safeguarded Newton
+    iteration that moves all amplitudes together until every one has converged (at most
+    ``iterations`` steps), then ``tan = a1 / (2 yhat)``. Returns tan and the centre (NaN
+    where the oscillation leaves delta-r or no zero mean exists)."""
+    m = yhat.size
+    n = sin.size
+    values = np.empty(n)
+    slopes = np.empty(n)
+    lo = np.empty(m)
+    hi = np.empty(m)
+    centre = np.full(m, np.nan)
+    valid = np.zeros(m, np.bool_)
+    any_valid = False
+    for i in range(m):
+        lo[i] = y[0] + yhat[i]
+        hi[i] = y[y.size - 1] - yhat[i]
+        a_lo = _harmonic_mean(y, d, slope, inverse_step, lo[i], yhat[i], sin, values,
+                              slopes)[0]
+        a_hi = _harmonic_mean(y, d, slope, inverse_step, hi[i], yhat[i], sin, values,
+                              slopes)[0]
+        valid[i] = lo[i] < hi[i] and a_lo <= 0 and a_hi >= 0
+        if valid[i]:
+            centre[i] = 0.5 * (lo[i] + hi[i])
+            any_valid = True
+    for _ in range(iterations):
+        if not any_valid:
+            break
+        all_done = True
+        for i in range(m):
+            if not valid[i]:
+                continue
+            a0, mean_slope = _harmonic_mean(y, d, slope, inverse_step, centre[i], yhat[i],
+                                            sin, values, slopes)
+            if a0 < 0:
+                lo[i] = centre[i]
+            else:
+                hi[i] = centre[i]
+            newton = centre[i] - a0 / mean_slope
+            step = newton if (newton >= lo[i] and newton <= hi[i]) else 0.5 * (lo[i] + hi[i])
+            if not (abs(step - centre[i]) < 1e-9 or abs(a0) < 1e-12):
+                all_done = False
+            centre[i] = step
+        if all_done:
+            break
+    tan = np.full(m, np.nan)
+    for i in range(m):
+        c = centre[i] if valid[i] else 0.0
+        for k in range(n):
+            v = c + yhat[i] * sin[k]
+            j = cell_checked(y, inverse_step, v)
+            values[k] = (d[j] + slope[j] * (v - y[j])) * sin[k]
+        a1 = 2 * (pairwise_sum(values, 0, n) / n)
+        if valid[i]:
+            tan[i] = a1 / (2 * yhat[i])
+    return tan, centre
