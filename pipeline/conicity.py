@@ -268,13 +268,15 @@ def _midpoint_nodes(n):
 def _regression(f, y_min, y_max):
     """tan(gamma_e) from least-squares lines through delta-r over [y_min, y_max]."""
     out = np.full(y_min.shape, np.nan)
-    for i, (a, b) in enumerate(zip(y_min, y_max)):
+    # Compiled: the nodes, delta-r there, and the delta-r zero (the middle of where delta-r
+    # changes sign between a and b, sampled at 2001 points: the middle of a flat zero); the
+    # fits per amplitude.
+    nodes, values, zeros = kernels.regression_nodes(
+        f.y, f.d, f.slope, f.inverse_step, np.ascontiguousarray(y_min, dtype=float),
+        np.ascontiguousarray(y_max, dtype=float), _regression_nodes(), 2001, FLAT_MM)
+    for i, (a, b, y, dr, zero) in enumerate(zip(y_min, y_max, nodes, values, zeros)):
         if not np.isfinite(a):
             continue
-        theta = (np.arange(400) + 0.5) * np.pi / 400
-        y = 0.5 * (a + b) - 0.5 * (b - a) * np.cos(theta)
-        dr = f.delta_r(y)
-        zero = _zero_of(f, a, b)
         left, right = zero - a, b - zero
         if min(left, right) > 0 and max(left, right) / min(left, right) > ASYMMETRY_LIMIT:
             t1 = _slope_through(y[y <= zero], dr[y <= zero], zero) / 2
@@ -285,20 +287,20 @@ def _regression(f, y_min, y_max):
     return out
 
 
+@lru_cache(maxsize=None)
+def _regression_nodes():
+    """cos(theta) at the 400 midpoint nodes of theta in [0, pi]: the regression's nodes
+    ``y = m - h cos(theta)``, uniform in the phase of a harmonic oscillation."""
+    theta = (np.arange(400) + 0.5) * np.pi / 400
+    cos = np.cos(theta)
+    cos.setflags(write=False)
+    return cos
+
+
 def _slope_through(y, dr, y0):
     """Least-squares slope of a line through (y0, 0)."""
     dy = y - y0
     return float(np.sum(dy * dr) / np.sum(dy * dy))
-
-
-def _zero_of(f, a, b):
-    """Middle of where delta-r changes sign between a and b (middle of a flat zero)."""
-    y = np.linspace(a, b, 2001)
-    dr = f.delta_r(y)
-    neg, pos = y[dr < -FLAT_MM], y[dr > FLAT_MM]
-    if neg.size == 0 or pos.size == 0:
-        return 0.5 * (a + b)
-    return 0.5 * (neg.max() + pos.min())
 
 
 #: Nodes of the midpoint rule in the phase of the harmonic oscillation.

@@ -628,3 +628,51 @@ def harmonic(y, d, slope, inverse_step, yhat, sin, iterations):
         if valid[i]:
             tan[i] = a1 / (2 * yhat[i])
     return tan, centre
+
+
+@njit(**_OPTIONS)
+def regression_nodes(y, d, slope, inverse_step, y_min, y_max, cos, zero_points, flat_mm):
+    """The nodes and delta-r of the regression over each [y_min, y_max]
+    (``y = m - h cos(theta)``, the cells as :func:`cell_checked`), and the middle of where
+    delta-r changes sign between them, sampled at ``zero_points`` points as ``np.linspace``
+    places them (the middle of the oscillation where it does not change sign). NaN rows
+    where y_min is NaN."""
+    m = y_min.size
+    n = cos.size
+    nodes = np.full((m, n), np.nan)
+    values = np.full((m, n), np.nan)
+    zero = np.full(m, np.nan)
+    div = zero_points - 1
+    for i in range(m):
+        a, b = y_min[i], y_max[i]
+        if not np.isfinite(a):
+            continue
+        mid = 0.5 * (a + b)
+        half = 0.5 * (b - a)
+        for k in range(n):
+            v = mid - half * cos[k]
+            j = cell_checked(y, inverse_step, v)
+            nodes[i, k] = v
+            values[i, k] = d[j] + slope[j] * (v - y[j])
+        delta = b - a
+        step = delta / div
+        last_negative = -np.inf
+        first_positive = np.inf
+        neg = pos = False
+        for k in range(zero_points):
+            if k == div:
+                v = b
+            elif step == 0:
+                v = k / div * delta + a
+            else:
+                v = k * step + a
+            j = cell_checked(y, inverse_step, v)
+            dr = d[j] + slope[j] * (v - y[j])
+            if dr < -flat_mm and (not neg or v > last_negative):
+                last_negative = v
+                neg = True
+            if dr > flat_mm and (not pos or v < first_positive):
+                first_positive = v
+                pos = True
+        zero[i] = 0.5 * (a + b) if not (neg and pos) else 0.5 * (last_negative + first_positive)
+    return nodes, values, zero
