@@ -484,6 +484,8 @@ def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, si
     divided = inverse_step > 0.0 and not small
     out = np.empty(m)
     integrand = np.empty(nodes)
+    node = np.empty(nodes)
+    position = np.empty(nodes)
     weight = np.pi / nodes
     y0 = y[0]
     last = float(y.size - 2)
@@ -494,13 +496,15 @@ def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, si
         energy = 0.5 * (potential(y, d, half_slope, p, inverse_step, divided, a)
                         + potential(y, d, half_slope, p, inverse_step, divided, b))
         if divided:
-            for k in range(nodes):
+            for k in range(nodes):  # the nodes and their cells' positions: vector code
                 v = mid - half * cos[k]
+                node[k] = v
                 x = (v - y0) * inverse_step
                 x = x if x >= 0.0 else 0.0  # NaN too, as np.fmax
-                x = x if x < last else last
-                j = int(x)
-                t = v - y[j]
+                position[k] = x if x < last else last
+            for k in range(nodes):
+                j = int(position[k])
+                t = node[k] - y[j]
                 gap = energy - (p[j] + t * (d[j] + half_slope[j] * t))
                 integrand[k] = gap if (gap > 0.0 or gap != gap) else 0.0  # np.maximum
             for k in range(nodes):  # contiguous: vector square roots and divisions
