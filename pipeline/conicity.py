@@ -87,6 +87,14 @@ class ConicityCurve:
             if self.yhat_mm.size else np.full(np.shape(yhat_mm), np.nan)
 
 
+def _plain(values):
+    """``values`` as a C-contiguous, writeable float64 array (a copy only where it is not):
+    the one array type the compiled loops are built for, so that a read-only input (a
+    Parquet column, the default amplitudes) does not compile them once more."""
+    a = np.ascontiguousarray(values, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 class _PiecewiseLinear:
     """delta-r linear between its points, with its exact antiderivative P.
 
@@ -97,8 +105,8 @@ class _PiecewiseLinear:
     """
 
     def __init__(self, y_mm, delta_r_mm):
-        self.y = np.ascontiguousarray(y_mm, dtype=float)
-        self.d = np.ascontiguousarray(delta_r_mm, dtype=float)
+        self.y = _plain(y_mm)
+        self.d = _plain(delta_r_mm)
         self.slope, self.half_slope, self.P, self.inverse_step = kernels.piecewise(self.y,
                                                                                    self.d)
         # half_slope: the t^2 coefficient of P in each cell
@@ -187,9 +195,9 @@ def equivalent_conicity(y_mm, delta_r_mm, yhat_mm=None, method="klingel", e_mm=1
     # The Klingel curve, compiled: the turning points (_turning_points), the wavelength
     # integral over [y_min, y_max] by the Gauss-Chebyshev rule (_midpoint_nodes).
     y_min, y_max, flat, tan_klingel, wavelength_m = kernels.klingel(
-        f.y, f.d, f.slope, f.half_slope, f.P, f.inverse_step,
-        np.ascontiguousarray(yhat), cos, sin, FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY,
-        np.pi**2, float(np.sqrt(2 * e_mm * r0_mm)))
+        f.y, f.d, f.slope, f.half_slope, f.P, f.inverse_step, _plain(yhat), cos, sin,
+        FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY, np.pi**2,
+        float(np.sqrt(2 * e_mm * r0_mm)))
     yhat = yhat[:y_min.size]
     if method == "klingel":
         tan = tan_klingel
@@ -244,9 +252,9 @@ def _turning_points(f, yhat):
     flat, covered : ndarray of bool
         delta-r zero over more than 2 yhat; the amplitude within the delta-r range.
     """
-    return kernels.turning_points(f.y, f.d, f.slope, f.half_slope, f.P,
-                                  f.inverse_step, np.ascontiguousarray(yhat, dtype=float),
-                                  FLAT_MM, JUMP_DEPTH_SHARE, JUMP_DEPTH_CONICITY)
+    return kernels.turning_points(f.y, f.d, f.slope, f.half_slope, f.P, f.inverse_step,
+                                  _plain(yhat), FLAT_MM, JUMP_DEPTH_SHARE,
+                                  JUMP_DEPTH_CONICITY)
 
 
 @lru_cache(maxsize=None)
@@ -272,8 +280,8 @@ def _regression(f, y_min, y_max):
     # changes sign between a and b, sampled at 2001 points: the middle of a flat zero); the
     # fits per amplitude.
     nodes, values, zeros = kernels.regression_nodes(
-        f.y, f.d, f.slope, f.inverse_step, np.ascontiguousarray(y_min, dtype=float),
-        np.ascontiguousarray(y_max, dtype=float), _regression_nodes(), 2001, FLAT_MM)
+        f.y, f.d, f.slope, f.inverse_step, _plain(y_min), _plain(y_max),
+        _regression_nodes(), 2001, FLAT_MM)
     for i, (a, b, y, dr, zero) in enumerate(zip(y_min, y_max, nodes, values, zeros)):
         if not np.isfinite(a):
             continue
@@ -353,7 +361,7 @@ def harmonic_conicity(y_mm, delta_r_mm, yhat_mm):
        Vehicle System Dynamics 48 (Suppl. 1), 2010, pp. 19-36.
     """
     f = _PiecewiseLinear(np.asarray(y_mm, float), np.asarray(delta_r_mm, float))
-    yhat = np.ascontiguousarray(yhat_mm, dtype=float)
+    yhat = _plain(yhat_mm)
     # A safeguarded Newton iteration on y_c (a0 grows with y_c where delta-r does), all
     # amplitudes together until each has converged, compiled.
     tan, centre = kernels.harmonic(f.y, f.d, f.slope, f.inverse_step, yhat, _harmonic_nodes(),

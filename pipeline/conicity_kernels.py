@@ -6,9 +6,13 @@ levels of the potential, solve for the energy of that width, refine it by Newton
 one quadrature of 128 nodes. As array code each step pays numpy's call cost on 71 values;
 as compiled loops the amplitudes are done one after the other, without temporaries.
 
+The same loops serve the harmonic linearisation (the mean of delta-r over 512 phase nodes,
+per amplitude and Newton step) and the regression's nodes and delta-r zero.
+
 The arithmetic is that of the array code, to the bit: the same cells (the uniform grid's
 division, or bisection), the same quadratic roots and safeguards, the same iteration
-counts, and numpy's pairwise summation of the quadrature (:func:`pairwise_sum`). NaN and
+counts, numpy's pairwise summation of sums and means (:func:`pairwise_sum`) and numpy's
+bisection (:func:`searchsorted_left`). NaN and
 infinities follow numpy's rules (``error_model="numpy"``: a division by zero gives inf or
 NaN, as the array code's silenced divisions did). The callers' tests pin the numbers.
 
@@ -167,9 +171,10 @@ def _lower_bound(arr, key):
 
 @njit(**_OPTIONS)
 def piecewise(y, d):
-    """delta-r linear between its points: the cells' slopes, half slopes, the exact
-    antiderivative P at the points, and 1 / step on a uniform grid (0 otherwise), as
-    ``pipeline.conicity._PiecewiseLinear`` computes them."""
+    """delta-r linear between its points: the cells' slopes, half slopes (the t^2
+    coefficient of P in each cell), the exact antiderivative P at the points (trapezoids
+    summed in order, as ``np.cumsum``), and 1 / step on a uniform grid (steps equal within
+    0.2 / n of a step), 0 otherwise."""
     n = y.size
     slope = np.empty(n - 1)
     half_slope = np.empty(n - 1)
@@ -267,8 +272,11 @@ def crossing(y, d, half_slope, p, k, energy):
 @njit(**_OPTIONS)
 def equal_level(y, d, half_slope, p, left, right, twice):
     """The energy at which P has the same value at y in cell ``left`` and at y + ``twice``
-    in cell ``right`` (``pipeline.conicity._equal_level``); NaN where neither root lies in
-    both cells."""
+    in cell ``right``: with both cells' quadratics ``P = p + d t + q t^2`` and
+    ``delta = y_left + twice - y_right``, the left point's ``s`` solves
+    ``(q_l - q_r) s^2 + (d_l - d_r - 2 q_r delta) s + p_l - p_r - d_r delta - q_r delta^2 = 0``
+    (the root that avoids cancellation first, then the other or the linear one); NaN where
+    neither root lies in both cells (within 1e-9 mm)."""
     y_l, y_r = y[left], y[right]
     h_l, h_r = y[left + 1] - y_l, y[right + 1] - y_r
     p_l, d_l, q_l = p[left], d[left], half_slope[left]
@@ -318,7 +326,9 @@ def _crossings(y, d, half_slope, p, bottom, energy):
 def shallow_jump(y, d, half_slope, p, bottom, e_below, e_above, energy, yhat, depth_share,
                  depth_conicity):
     """True where the width's jump at ``energy`` crosses only a shallow dip of the potential
-    (``pipeline.conicity._shallow_jump``, one amplitude)."""
+    (:func:`pipeline.conicity._turning_points`): the dip between the turning points at the
+    bracket's ends is at most ``depth_share`` of the energy above the bottom, or the depth
+    of a cone of ``depth_conicity`` over the amplitude."""
     p_min = p[bottom]
     a_lo, b_lo = _crossings(y, d, half_slope, p, bottom, e_below)
     a_hi, b_hi = _crossings(y, d, half_slope, p, bottom, e_above)
@@ -343,8 +353,11 @@ def shallow_jump(y, d, half_slope, p, bottom, e_below, e_above, energy, yhat, de
 @njit(**_OPTIONS)
 def _newton_energy(y, d, slope, half_slope, p, inverse_step, left, right, lo, hi, w_lo, w_hi,
                    twice):
-    """Safeguarded Newton iteration on the energy (``pipeline.conicity._newton_energy``,
-    one amplitude). Returns energy, lo, hi and both turning points."""
+    """Safeguarded Newton iteration on the energy for the amplitude ``twice / 2`` whose
+    energy lies in ``(lo, hi]`` (the turning points in cells ``left`` and ``right``), from
+    the width's linear interpolation between the bracket's ends; at most 8 steps, a step
+    outside the bracket replaced by bisection. Returns energy, lo, hi and both turning
+    points."""
     share = (twice - w_lo) / (w_hi - w_lo)
     share = _clip(share, 0.0, 1.0)
     if share != share:
@@ -372,7 +385,8 @@ def _newton_energy(y, d, slope, half_slope, p, inverse_step, left, right, lo, hi
 def turning_points(y, d, slope, half_slope, p, inverse_step, yhat, flat_mm, depth_share,
                    depth_conicity):
     """Turning points of the oscillation of each amplitude, and where delta-r is too flat
-    (``pipeline.conicity._turning_points``). Returns y_min, y_max, flat, covered."""
+    (:func:`pipeline.conicity._turning_points`, which says how). Returns y_min, y_max,
+    flat, covered."""
     n = y.size
     m = yhat.size
     y_min = np.full(m, np.nan)
@@ -474,11 +488,11 @@ def turning_points(y, d, slope, half_slope, p, inverse_step, yhat, flat_mm, dept
 @njit(**_OPTIONS)
 def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, sin, small):
     """``integral dy / sqrt(E - P(y))`` from y_min to y_max for each amplitude, by the
-    Gauss-Chebyshev rule in ``y = m - h cos(theta)`` (``pipeline.conicity.
-    wavelength integral of ``pipeline.conicity``). ``small``: the array code's cells by bisection (few points);
-    else, on a uniform grid, the division's cell alone (see :func:`potential`), in a loop
-    then the square roots and divisions in a loop the compiler turns into vector
-    instructions."""
+    Gauss-Chebyshev rule in ``y = m - h cos(theta)`` at the nodes ``cos``, ``sin``, summed
+    as ``np.sum``. ``small``: the cells by bisection (the array code did so on few points);
+    else, on a uniform grid, the division's cell alone (see :func:`potential`). The nodes
+    and their cell positions, then the square roots and divisions, in loops of their own
+    that the compiler turns into vector instructions."""
     m = y_min.size
     nodes = cos.size
     divided = inverse_step > 0.0 and not small
@@ -576,7 +590,7 @@ def _harmonic_mean(y, d, slope, inverse_step, centre, yhat, sin, values, slopes)
 
 @njit(**_OPTIONS)
 def harmonic(y, d, slope, inverse_step, yhat, sin, iterations):
-    """Harmonic linearisation (``pipeline.conicity.harmonic_conicity``): the centre where
+    """Harmonic linearisation (:func:`pipeline.conicity.harmonic_conicity`): the centre where
     the mean of delta-r over ``y_c + yhat sin(phi)`` is zero, by the safeguarded Newton
     iteration that moves all amplitudes together until every one has converged (at most
     ``iterations`` steps), then ``tan = a1 / (2 yhat)``. Returns tan and the centre (NaN
