@@ -208,32 +208,36 @@ def local_contact_point(v, rail_at, wheel_c, wheel_x, wheel_step, shift, offset)
 
 @njit(cache=True, nogil=True)
 def side_contact_points(v, grid_z, z_near, shifts, offset, m, h, rail_c, rail_x, rail_step,
-                        wheel_c, wheel_x, wheel_step, newton_steps):
-    """The contact points of one side for each shift: the grid minimum of the gap
+                        wheel_c, wheel_x, wheel_step, newton_steps, radius, flange_tan_gamma,
+                        jump_mm):
+    """The contact of one side for each shift: the grid minimum of the gap
     (:func:`grid_minima`), the parabola through it and its neighbours, then Newton steps on
     the gap's slope within the neighbouring cells (:func:`pipeline.contact.contact_sides`).
 
     Shift k meets rail grid point j with the wheel point ``v[0] - offset - shifts[-1] +
     h ((n_shift - 1 - k) m + j)``. ``rail_c``/``wheel_c`` are the (4, m, 3) coefficients of
-    value, slope and curvature (``spline_derivatives``). Returns the wheel points u, the rail
-    points v, the rail's z there, the wheel's z and slope at u, and whether the minimum lies
-    inside the grid.
+    value, slope and curvature (``spline_derivatives``); ``radius`` is the nominal rolling
+    radius, mm.
+
+    Returns
+    -------
+    columns : ndarray, shape (5, n_shift)
+        Wheel contact point, rail contact point, the rail's z there, rolling radius and
+        tan(gamma_a) (NaN where the minimum lies on the grid's end or no gap is defined).
+    marks : ndarray of bool, shape (2, n_shift)
+        Flange contact (tan(gamma_a) at least ``flange_tan_gamma``) and a contact jump (the
+        wheel point moves more than ``jump_mm`` to or from the neighbouring shift).
     """
     n_shift = shifts.size
     n = v.size
     fine, z_wheel = wheel_samples(wheel_c, wheel_x, wheel_step, v[0] - offset - shifts[-1], h,
                                   n + (n_shift - 1) * m)
     i_min, gap_min = grid_minima(grid_z, z_wheel, n_shift, m)
-    u_out = np.empty(n_shift)
-    v_out = np.empty(n_shift)
-    z_rail = np.empty(n_shift)
-    z_at = np.empty(n_shift)
-    slope_at = np.empty(n_shift)
-    touching = np.empty(n_shift, np.bool_)
+    columns = np.empty((5, n_shift))
+    marks = np.zeros((2, n_shift), np.bool_)
     nan = np.nan
     for k in range(n_shift):
         i = i_min[k]
-        touching[k] = np.isfinite(gap_min[k]) and 0 < i < n - 1
         ic = min(max(i, 1), n - 2)
         at = (n_shift - 1 - k) * m + ic
         g0 = z_near[ic, 0] - fine[at - 1]
@@ -258,12 +262,19 @@ def side_contact_points(v, grid_z, z_near, shifts, offset, m, h, rail_c, rail_x,
         u = vc - shift - offset
         iw = interval(wheel_x, wheel_step, u)
         ir = interval(rail_x, rail_step, vc)
-        u_out[k] = u
-        v_out[k] = vc
-        z_rail[k] = cubic(rail_c, rail_x, ir, 0, vc) if ir >= 0 else nan
-        z_at[k] = cubic(wheel_c, wheel_x, iw, 0, u) if iw >= 0 else nan
-        slope_at[k] = cubic(wheel_c, wheel_x, iw, 1, u) if iw >= 0 else nan
-    return u_out, v_out, z_rail, z_at, slope_at, touching
+        # 1 where the wheel touches inside the grid, NaN elsewhere (a multiplier, as the
+        # array code applied it: every column keeps its bits where it is defined).
+        defined = 1.0 if np.isfinite(gap_min[k]) and 0 < i < n - 1 else nan
+        columns[0, k] = u * defined
+        columns[1, k] = vc * defined
+        columns[2, k] = (cubic(rail_c, rail_x, ir, 0, vc) if ir >= 0 else nan) * defined
+        columns[3, k] = (radius + (cubic(wheel_c, wheel_x, iw, 0, u) if iw >= 0 else nan)) \
+            * defined
+        columns[4, k] = -(cubic(wheel_c, wheel_x, iw, 1, u) if iw >= 0 else nan) * defined
+        marks[0, k] = columns[4, k] >= flange_tan_gamma
+        if k > 0 and abs(columns[0, k] - columns[0, k - 1]) > jump_mm:
+            marks[1, k] = marks[1, k - 1] = True
+    return columns, marks
 
 
 # ---------------------------------------------------------------------------------------------

@@ -346,26 +346,12 @@ def contact_sides(sides):
         m, h = search_spacing(shift)
         grid = rail_grid(rail, h)
         rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives
-        u, v, z_rail, z_wheel, slope, touching = side_contact_points(
+        columns, marks = side_contact_points(
             grid.v, grid.z, grid.z_near, shift, float(offset), m, h,
             rail_at.coefficients, rail_at.x, rail_at.inverse_step or 0.0,
-            wheel_at.coefficients, wheel_at.x, wheel_at.inverse_step or 0.0, NEWTON_STEPS)
-        nan = np.where(touching, 1.0, np.nan)
-        wheel_y = u * nan
-        tan_gamma = -slope * nan
-        moved = np.abs(wheel_y[1:] - wheel_y[:-1])
-        jump = np.zeros(shift.size, dtype=bool)
-        jump[1:] |= moved > JUMP_MM
-        jump[:-1] |= moved > JUMP_MM
-        out.append(SideContact(
-            wheel_y_mm=wheel_y,
-            rail_y_mm=v * nan,
-            z_mm=z_rail * nan,
-            rolling_radius_mm=(radius + z_wheel) * nan,
-            tan_gamma_a=tan_gamma,
-            flange=tan_gamma >= FLANGE_TAN_GAMMA,
-            jump=jump,
-        ))
+            wheel_at.coefficients, wheel_at.x, wheel_at.inverse_step or 0.0, NEWTON_STEPS,
+            float(radius), FLANGE_TAN_GAMMA, JUMP_MM)
+        out.append(SideContact(*columns, *marks))
     return out
 
 
@@ -507,9 +493,6 @@ def _table(setup, y):
 
 def _reaches(delta_r, centre):
     """True if delta-r reaches the required size on both sides of the centre (or stops)."""
-    ends = []
-    for part in (delta_r[:centre + 1][::-1], delta_r[centre:]):
-        finite = part[np.isfinite(part)]
-        defined_to_end = np.isfinite(part[-1])
-        ends.append(not defined_to_end or np.max(np.abs(finite)) >= DELTA_R_REACH_MM)
-    return all(ends)
+    size = np.abs(delta_r) >= DELTA_R_REACH_MM  # False where undefined
+    return bool((size[:centre + 1].any() or not np.isfinite(delta_r[0]))
+                and (size[centre:].any() or not np.isfinite(delta_r[-1])))
