@@ -8,6 +8,8 @@ the process pool is tested where it is what a test is about (``tests/test_batch.
 """
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -24,6 +26,32 @@ def measurements():
     """The real profile files (copies in ``tests/data/``)."""
     assert MEASUREMENTS.is_dir(), f"{MEASUREMENTS} is part of the repository"
     return MEASUREMENTS
+
+
+#: Pairs that use every compiled loop: without roll (contact, conicity, flange contact) and
+#: with roll.
+_KERNEL_USERS = (
+    "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
+    "from pipeline.flags import assess; from pipeline.profiles import builtin_profile; "
+    "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
+    "s = Setup(w, w, r, r, placement='track'); a = analyse(s); assess(s, a.table, a.curve)",
+    "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
+    "from pipeline.profiles import builtin_profile; "
+    "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
+    "analyse(Setup(w, w, r, r, placement='track'), roll=True)",
+)
+
+
+def pytest_configure(config):
+    """Compile numba's loops once, before the test processes start (two processes side by
+    side, one per group of loops); on a checkout where numba has them cached this takes a
+    second or two. Without it each test process, and each worker of the batch runs started
+    meanwhile, compiles the same loops on its own."""
+    if hasattr(config, "workerinput"):  # a pytest-xdist worker: the controller did it
+        return
+    jobs = [subprocess.Popen([sys.executable, "-c", code], cwd=REPO) for code in _KERNEL_USERS]
+    for job in jobs:
+        job.wait()
 
 
 def missing(reason):

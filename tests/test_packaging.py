@@ -6,7 +6,10 @@ folder, and its ``conicity`` command runs ``pair`` and ``validate`` from another
 folder: the schemas and the benchmark data must come from the installed package. The new
 environment takes the third-party dependencies from this one's site-packages through a
 ``.pth`` line (a path, so this environment's own ``.pth`` files, among them the editable
-install of the project, are not run there).
+install of the project, are not run there). The installed commands run with numba's JIT off
+(``NUMBA_DISABLE_JIT=1``): the compiled loops then run as the plain Python they are written
+in, which must give the same results (``validate``'s line is checked to the digit), and the
+new environment does not spend half a minute compiling them for its own copy of the package.
 """
 
 import json
@@ -58,6 +61,7 @@ def test_the_wheel_holds_the_schemas_and_the_benchmark_data(wheel):
 def test_an_installed_wheel_runs_pair_and_validate(wheel, tmp_path, monkeypatch):
     for name in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP"):  # nothing of this checkout
         monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
     env_dir = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", env_dir], cwd=tmp_path)
     python = env_dir / "bin" / "python"
