@@ -87,16 +87,21 @@ def test_an_installed_wheel_runs_pair_and_validate(wheel, tmp_path, monkeypatch)
     assert "594/594 in the narrow band, max |dev| 0.0044" in report, report
 
 
-def test_one_version_for_the_command_and_the_runs(sample_fleet):
+def test_one_version_for_the_command_and_the_runs(tmp_path):
     """The version is the package metadata's (pyproject.toml): ``__version__``,
     ``conicity --version`` and the ``code_version`` a run stores."""
     import pandas as pd
+    from archives import config, fleet_archive
     from click.testing import CliRunner
 
     from pipeline import __version__
+    from pipeline.batch.config import load_config
+    from pipeline.batch.run import SYNCHRONOUS, run_job
     from pipeline.cli import main
 
     assert __version__ == VERSION
     assert CliRunner().invoke(main, ["--version"]).output.strip().endswith(VERSION)
-    _, out, _ = sample_fleet
-    assert list(pd.read_parquet(out / "runs")["code_version"]) == [VERSION]
+    archive = fleet_archive(tmp_path / "archive", vehicles=1, axles=1)
+    run_job(load_config(config(tmp_path / "fleet.toml", "fleet", [archive])), tmp_path / "out",
+            scheduler=SYNCHRONOUS)
+    assert list(pd.read_parquet(tmp_path / "out" / "runs")["code_version"]) == [VERSION]
