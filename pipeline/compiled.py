@@ -21,14 +21,14 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from .jit import kernel
 
 #: Grid points per block of the pruned minimum search (a power of two: the wheel's block
 #: maxima come from log2(BLOCK) doublings).
 BLOCK = 32
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def interval(x, inverse_step, t):
     """Index i of the breakpoint interval ``x[i] <= t < x[i + 1]`` (the last one closed), as
     PPoly finds it; -1 for t outside ``[x[0], x[-1]]`` or NaN. ``inverse_step`` > 0 for
@@ -54,7 +54,7 @@ def interval(x, inverse_step, t):
     return lo
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def cubic(c, x, i, column, t):
     """Column ``column`` of the piecewise cubic ``c`` (shape (4, m, k), highest power first)
     at t in interval i, summed as PPoly sums it: ``c3 + c2 s + c1 s^2 + c0 s^3``."""
@@ -68,19 +68,19 @@ def cubic(c, x, i, column, t):
     return out
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _max(a, b):
     """``np.maximum(a, b)`` for a bound b that is never NaN (a NaN a stays NaN)."""
     return b if a < b else a
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _min(a, b):
     """``np.minimum(a, b)`` for a bound b that is never NaN."""
     return b if a > b else a
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _block_maxima(z, width):
     """``out[i] = max(z[i : i + width])`` for each full window (width a power of two)."""
     out = z.copy()
@@ -95,7 +95,7 @@ def _block_maxima(z, width):
     return out[:n]
 
 
-@njit(cache=True, nogil=True, fastmath={"nnan", "nsz", "reassoc"})
+@kernel(fastmath={"nnan", "nsz", "reassoc"})
 def _block_min(grid_z, z_wheel, offset, start, stop):
     """The smallest gap ``grid_z[j] - z_wheel[offset + j]`` for j in [start, stop). The gaps
     are never NaN (undefined rail points are +inf, wheel points -inf) and a minimum does not
@@ -105,13 +105,13 @@ def _block_min(grid_z, z_wheel, offset, start, stop):
     # what kept this loop from running in SIMD (15 instead of 64 ns a block).
     shift = np.uint64(offset)
     for j in range(np.uint64(start), np.uint64(stop)):
-        g = grid_z[j] - z_wheel[shift + j]
+        g = grid_z[j] - z_wheel[shift + np.uint64(j)]  # uint64 also as plain Python
         if g < low:
             low = g
     return low
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def grid_minima(grid_z, z_wheel, n_shift, m):
     """For each shift k, the index of the first smallest ``grid_z[j] - z_wheel[(n_shift - 1
     - k) m + j]`` (float32) and that gap: ``argmin`` over the whole row, found block by
@@ -160,7 +160,7 @@ def grid_minima(grid_z, z_wheel, n_shift, m):
     return index, gap
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def wheel_samples(c, x, step, u_first, h, count):
     """The wheel's z at ``u_first + h * arange(count)`` (column 0 of ``c``; NaN outside the
     profile), and the same as float32 with -inf there, for the gap grid."""
@@ -174,7 +174,7 @@ def wheel_samples(c, x, step, u_first, h, count):
     return fine, low
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def local_contact_point(v, rail_at, wheel_c, wheel_x, wheel_step, shift, offset):
     """The contact of :func:`pipeline.flags.local_contact` on its rail grid: the first
     smallest gap ``rail_at[j, 0] - z_wheel(v[j] - shift - offset)`` (undefined gaps +inf),
@@ -210,7 +210,7 @@ def local_contact_point(v, rail_at, wheel_c, wheel_x, wheel_step, shift, offset)
     return vc + step - shift - offset, vc + step, -(slope + curvature * step)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def side_contact_points(v, grid_z, z_near, shifts, offset, m, h, rail_c, rail_x, rail_step,
                         wheel_c, wheel_x, wheel_step, newton_steps, radius, flange_tan_gamma,
                         jump_mm):
@@ -304,7 +304,7 @@ RollSide = namedtuple("RollSide", "v grid_z z_wheel lever shifts offset radius m
                                   "wheel_x wheel_step rail_c rail_x rail_step u_min u_max")
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def _profiles(side):
     """The side's wheel and rail cubics as ``(coefficients, breakpoints, inverse step)``
     tuples, read out of the :data:`RollSide` once, before a loop: a loop that reads the
@@ -314,7 +314,7 @@ def _profiles(side):
             (side.rail_c, side.rail_x, side.rail_step))
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def _spline3(profile, t):
     """Value, slope and curvature of a three-column cubic ``profile`` at t; NaN outside its
     breakpoints (PPoly without extrapolation)."""
@@ -325,7 +325,7 @@ def _spline3(profile, t):
     return cubic(c, x, i, 0, t), cubic(c, x, i, 1, t), cubic(c, x, i, 2, t)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def _spline1(profile, t):
     """Value of a three-column cubic ``profile`` at t (column 0), NaN outside its breakpoints."""
     c, x, inverse_step = profile
@@ -335,7 +335,7 @@ def _spline1(profile, t):
     return cubic(c, x, i, 0, t)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def wheel_search_grid(u, wheel_c, wheel_x, wheel_step, radius, y_w):
     """The wheel's float32 z at the grid points u (``-inf`` where undefined, so that such
     points never hold a gap's minimum) and the first-order change of the rolled wheel's
@@ -370,7 +370,7 @@ def wheel_search_grid(u, wheel_c, wheel_x, wheel_step, radius, y_w):
     return z_wheel, lever
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def _rolled_gap(wheel, rail, radius, y_w, shift, u, theta):
     """The gap between rail and rolled wheel at the wheel point u (wheel rolled by theta
     about the wheelset centre ``(-Y_w, -R)``, ``shift`` the lateral shift plus placement
@@ -391,7 +391,7 @@ def _rolled_gap(wheel, rail, radius, y_w, shift, u, theta):
     return g, g1, g2, g_theta, v, r0, r1, z
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def _newton(u, g, g1, g2, u_min, u_max, step_limit):
     """One safeguarded Newton step on g'(u) = 0, at most ``step_limit`` mm and u kept on the
     wheel ``[u_min, u_max]``: the new u and the predicted minimum ``g - (u - u_new) g' / 2``."""
@@ -403,7 +403,7 @@ def _newton(u, g, g1, g2, u_min, u_max, step_limit):
     return new, g - 0.5 * (u - new) * g1
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _grid_candidates(side):
     """Wheel point u of each shift's grid minimum of the gap without roll, whether it lies
     inside both profiles, and its grid index (:func:`grid_minima`, the search of the
@@ -419,7 +419,7 @@ def _grid_candidates(side):
     return u, touching, index
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _block_bounds(side):
     """What bounds the linearised gap of a grid block from below: each block's lowest rail
     z, and for each window of :data:`BLOCK` wheel grid points (by its first point) the
@@ -437,7 +437,7 @@ def _block_bounds(side):
             lever_min)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _linearised_gap_scan(side, k, theta):
     """:func:`_linearised_candidate` by a scan of the whole row: the first of equal minima,
     and the first NaN if any, as ``np.argmin``."""
@@ -455,7 +455,7 @@ def _linearised_gap_scan(side, k, theta):
     return at, best
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _linearised_candidate(side, bounds, k, theta, first):
     """Wheel point u of the grid minimum of shift k's gap over the whole profile with its
     change linearised in the roll theta (float32, ``gap - theta lever``), and whether it lies
@@ -499,7 +499,7 @@ def _linearised_candidate(side, bounds, k, theta, first):
     return _candidate_at(side, k, at, best)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _candidate_at(side, k, at, gap):
     """Wheel point u of grid point ``at`` at shift k, and whether it lies inside both
     profiles (a finite gap, not at an end of the grid)."""
@@ -507,7 +507,7 @@ def _candidate_at(side, k, at, gap):
     return side.v[at] - side.shifts[k] - side.offset, touching
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _rolled_candidate(side, y_w, k, theta, around, span, reach_mm):
     """Wheel point u of the smallest exact rolled gap of shift k (roll theta) at the points
     ``around + reach span`` (``reach = reach_mm + 2 R |theta|``, beyond the roll's lateral
@@ -533,7 +533,7 @@ def _rolled_candidate(side, y_w, k, theta, around, span, reach_mm):
     return best_u, np.isfinite(best) and 0 < at < span.size - 1
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _take(side, y_w, k, theta, u_now, u_new, touching):
     """Whether a searched point u_new replaces the current contact point u_now of shift k
     (roll theta): it lies inside both profiles and its rolled gap is lower, or either gap is
@@ -547,7 +547,7 @@ def _take(side, y_w, k, theta, u_now, u_new, touching):
     return not g_now <= g_new
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _near_changeover(u, reach):
     """Shifts within ``reach`` rows of one whose contact point moves by more than half a
     millimetre to the next: where a roll may move a two-point contact's change-over."""
@@ -563,7 +563,7 @@ def _near_changeover(u, reach):
     return near
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _roll_steps(right, left, y_w, act, phi, lo, hi, u_r, u_l, steps, step_limit, settled_mm,
                 settled_rad):
     """Joint Newton steps on both contact points and the roll angle of the shifts ``act``
@@ -602,7 +602,7 @@ def _roll_steps(right, left, y_w, act, phi, lo, hi, u_r, u_l, steps, step_limit,
     return settled
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def roll_contact(right, left, y_w, span, limit_rad, newton_steps, newton_steps_after, searches,
                  changeover_rows, settled_mm, settled_rad, research_rad, reach_mm, step_limit):
     """The roll iteration of :mod:`pipeline.roll` for all displacements: roll angles and
@@ -705,7 +705,7 @@ def roll_contact(right, left, y_w, span, limit_rad, newton_steps, newton_steps_a
     return phi, u_r, u_l, ok_r, ok_l
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def rolled_contact_points(side, y_w, u, theta):
     """At each shift k's wheel point ``u[k]`` with the wheel rolled by ``theta[k]``: the gap
     (the wheelset's sink to contact), the rail point, the rail's z and slope there and the

@@ -23,12 +23,14 @@ Nothing here knows the standard; the constants (tolerances of the jump check) co
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+from .jit import kernel
+
+#: numpy's division rules (inf and NaN, as the silenced array code gave), not exceptions.
+_OPTIONS = {"error_model": "numpy"}
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _maximum(a, b):
     """``np.maximum`` of two floats (NaN propagates; b where they are equal)."""
     if a != a or b != b:
@@ -36,7 +38,7 @@ def _maximum(a, b):
     return a if a > b else b
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _clip(x, lo, hi):
     """``np.clip`` of a float (NaN stays NaN)."""
     if x != x:
@@ -48,13 +50,13 @@ def _clip(x, lo, hi):
     return x
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _less(a, b):
     """numpy's sort order of floats: NaN after every number."""
     return a < b or (b != b and a == a)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _block_sum(a, start, n):
     """numpy's pairwise sum of at most 128 values: eight running sums, then the rest."""
     if n < 8:
@@ -83,14 +85,14 @@ def _block_sum(a, start, n):
     return res
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _first_half(n):
     """Where numpy's pairwise sum splits n values: half of them, down to a multiple of 8."""
     half = n // 2
     return half - half % 8
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def pairwise_sum(a, start, n):
     """``np.sum(a[start:start + n])`` for float64, in numpy's pairwise order: up to 128
     values :func:`_block_sum`, above that the sum of two halves (:func:`_first_half`). The
@@ -127,7 +129,7 @@ def pairwise_sum(a, start, n):
             break
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def searchsorted_left(arr, keys):
     """``np.searchsorted(arr, keys, side="left")``, numpy's own bisection step for step
     (it starts each key from the previous key's bounds, so an unsorted ``arr`` gives the
@@ -156,7 +158,7 @@ def searchsorted_left(arr, keys):
     return out
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _lower_bound(arr, key):
     """``np.searchsorted(arr, key, side="left")`` for a sorted ``arr``."""
     lo, hi = 0, arr.size
@@ -169,7 +171,7 @@ def _lower_bound(arr, key):
     return lo
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def piecewise(y, d):
     """delta-r linear between its points: the cells' slopes, half slopes (the t^2
     coefficient of P in each cell), the exact antiderivative P at the points (trapezoids
@@ -200,7 +202,7 @@ def piecewise(y, d):
     return slope, half_slope, p, inverse_step
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def cell(y, inverse_step, v):
     """The cell k of ``y[k] <= v < y[k + 1]``, clipped to the cells (bisection's cell, found
     from the uniform grid's division where there is one); the last cell for NaN."""
@@ -225,14 +227,14 @@ def cell(y, inverse_step, v):
     return min(max(lo - 1, 0), last)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def delta_r(y, d, slope, inverse_step, v):
     """delta-r at v."""
     k = cell(y, inverse_step, v)
     return d[k] + slope[k] * (v - y[k])
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def potential(y, d, half_slope, p, inverse_step, divided, v):
     """P at v. ``divided``: the cell from the uniform grid's division alone (a point a
     rounding error past its cell's end has the same P from either cell), as the array code
@@ -247,7 +249,7 @@ def potential(y, d, half_slope, p, inverse_step, divided, v):
     return p[k] + t * (d[k] + half_slope[k] * t)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def crossing(y, d, half_slope, p, k, energy):
     """y in cell k where P equals ``energy`` (P monotone there): the root in [0, h] of
     ``a t^2 + b t + c``, the one that avoids cancellation first."""
@@ -269,7 +271,7 @@ def crossing(y, d, half_slope, p, k, energy):
     return y0 + _clip(t, 0.0, h)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def equal_level(y, d, half_slope, p, left, right, twice):
     """The energy at which P has the same value at y in cell ``left`` and at y + ``twice``
     in cell ``right``: with both cells' quadratics ``P = p + d t + q t^2`` and
@@ -302,7 +304,7 @@ def equal_level(y, d, half_slope, p, left, right, twice):
     return p_l + s * (d_l + q_l * s)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _crossings(y, d, half_slope, p, bottom, energy):
     """Turning points at ``energy`` around the potential's lowest point (NaN beyond range)."""
     n = y.size
@@ -322,7 +324,7 @@ def _crossings(y, d, half_slope, p, bottom, energy):
             crossing(y, d, half_slope, p, bottom + right - 1, energy))
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def shallow_jump(y, d, half_slope, p, bottom, e_below, e_above, energy, yhat, depth_share,
                  depth_conicity):
     """True where the width's jump at ``energy`` crosses only a shallow dip of the potential
@@ -350,7 +352,7 @@ def shallow_jump(y, d, half_slope, p, bottom, e_below, e_above, energy, yhat, de
     return depth <= limit
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _newton_energy(y, d, slope, half_slope, p, inverse_step, left, right, lo, hi, w_lo, w_hi,
                    twice):
     """Safeguarded Newton iteration on the energy for the amplitude ``twice / 2`` whose
@@ -381,7 +383,7 @@ def _newton_energy(y, d, slope, half_slope, p, inverse_step, left, right, lo, hi
             crossing(y, d, half_slope, p, right, energy))
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def turning_points(y, d, slope, half_slope, p, inverse_step, yhat, flat_mm, depth_share,
                    depth_conicity):
     """Turning points of the oscillation of each amplitude, and where delta-r is too flat
@@ -485,7 +487,7 @@ def turning_points(y, d, slope, half_slope, p, inverse_step, yhat, flat_mm, dept
     return y_min, y_max, flat, covered
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, sin, small):
     """``integral dy / sqrt(E - P(y))`` from y_min to y_max for each amplitude, by the
     Gauss-Chebyshev rule in ``y = m - h cos(theta)`` at the nodes ``cos``, ``sin``, summed
@@ -531,7 +533,7 @@ def wavelength_integral(y, d, half_slope, p, inverse_step, y_min, y_max, cos, si
     return out
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def klingel(y, d, slope, half_slope, p, inverse_step, yhat, cos, sin, flat_mm, depth_share,
             depth_conicity, pi_squared, scale):
     """The Klingel curve up to the first amplitude the delta-r range does not cover: the
@@ -558,7 +560,7 @@ def klingel(y, d, slope, half_slope, p, inverse_step, yhat, cos, sin, flat_mm, d
     return y_min, y_max, flat, tan, wavelength_m
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def cell_checked(y, inverse_step, v):
     """The cell of v as the array code finds it on many points: on a uniform grid the
     division's cell, moved once down and once up against its neighbouring grid points, then
@@ -575,7 +577,7 @@ def cell_checked(y, inverse_step, v):
     return min(max(k, 0), last)
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def _harmonic_mean(y, d, slope, inverse_step, centre, yhat, sin, values, slopes):
     """Mean of delta-r (and of its slope) over ``centre + yhat sin(phi)`` at the nodes
     ``sin``, summed pairwise as ``np.mean`` sums."""
@@ -588,7 +590,7 @@ def _harmonic_mean(y, d, slope, inverse_step, centre, yhat, sin, values, slopes)
     return pairwise_sum(values, 0, n) / n, pairwise_sum(slopes, 0, n) / n
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def harmonic(y, d, slope, inverse_step, yhat, sin, iterations):
     """Harmonic linearisation (:func:`pipeline.conicity.harmonic_conicity`): the centre where
     the mean of delta-r over ``y_c + yhat sin(phi)`` is zero, by the safeguarded Newton
@@ -648,7 +650,7 @@ def harmonic(y, d, slope, inverse_step, yhat, sin, iterations):
     return tan, centre
 
 
-@njit(**_OPTIONS)
+@kernel(**_OPTIONS)
 def regression_nodes(y, d, slope, inverse_step, y_min, y_max, cos, zero_points, flat_mm):
     """The nodes and delta-r of the regression over each [y_min, y_max]
     (``y = m - h cos(theta)``, the cells as :func:`cell_checked`), and the middle of where

@@ -325,16 +325,6 @@ def side_contact(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm):
     return contact_sides([(wheel, rail, offset_mm, shifts_mm, nominal_radius_mm)])[0]
 
 
-def evaluate_shared(evaluators, points):
-    """``evaluators[k](points[k])`` for each k, with one call for the entries that share
-    an evaluator (the two sides of a wheelset on one rail profile): a spline call costs
-    more than its few hundred points."""
-    if len(points) == 2 and evaluators[0] is evaluators[1]:
-        both = evaluators[0](np.concatenate(points))
-        return both[:len(points[0])], both[len(points[0]):]
-    return [f(x) for f, x in zip(evaluators, points)]
-
-
 def contact_sides(sides):
     """:func:`side_contact` of several sides at once, ``[(wheel, rail, offset_mm,
     shifts_mm, nominal_radius_mm), ...]``: each side's search and Newton refinement in
@@ -342,7 +332,8 @@ def contact_sides(sides):
     :class:`SideContact`."""
     out = []
     for wheel, rail, offset, shift, radius in sides:
-        shift = np.asarray(shift, dtype=float)
+        # One array type for the compiled loop (a read-only or strided one compiles it again).
+        shift = np.array(shift, dtype=float)
         m, h = search_spacing(shift)
         grid = rail_grid(rail, h)
         rail_at, wheel_at = rail.spline_derivatives, wheel.spline_derivatives

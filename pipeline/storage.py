@@ -262,13 +262,18 @@ def write_parquet(path, arrow_table, use_dictionary=True):
 
 def partition_keys(folder):
     """Names of the hive partition keys (``name=value`` folders) of a dataset folder, in
-    path order, from its first Parquet file; () for none."""
+    the order they first appear in the paths of its Parquet files; () for none. Folders
+    pyarrow's discovery ignores (a name starting with ``_`` or ``.``: staging) are left out."""
     folder = Path(folder)
-    first = next(iter(sorted(folder.rglob("*.parquet"))), None)
-    if first is None:
-        return ()
-    return tuple(part.split("=", 1)[0] for part in first.relative_to(folder).parts[:-1]
-                 if "=" in part)
+    keys = {}
+    for path in folder.rglob("*.parquet"):
+        parts = path.relative_to(folder).parts[:-1]
+        if any(part.startswith(("_", ".")) for part in parts):
+            continue
+        for part in parts:
+            if "=" in part:
+                keys.setdefault(part.split("=", 1)[0], None)
+    return tuple(keys)
 
 
 def text_partitioning(folder):

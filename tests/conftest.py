@@ -28,13 +28,14 @@ def measurements():
     return MEASUREMENTS
 
 
-#: Pairs that use every compiled loop: without roll (contact, conicity, flange contact) and
-#: with roll.
+#: Pairs that call the compiled loops: without roll (contact, the conicity by three methods,
+#: flange contact) and with roll.
 _KERNEL_USERS = (
     "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
     "from pipeline.flags import assess; from pipeline.profiles import builtin_profile; "
     "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
-    "s = Setup(w, w, r, r, placement='track'); a = analyse(s); assess(s, a.table, a.curve)",
+    "s = Setup(w, w, r, r, placement='track'); a = analyse(s); assess(s, a.table, a.curve); "
+    "[analyse(s, method=m, yhat_mm=[3.0]) for m in ('harmonic', 'regression')]",
     "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
     "from pipeline.profiles import builtin_profile; "
     "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
@@ -50,7 +51,7 @@ def pytest_configure(config):
     if hasattr(config, "workerinput"):  # a pytest-xdist worker: the controller did it
         return
     jobs = [subprocess.Popen([sys.executable, "-c", code], cwd=REPO) for code in _KERNEL_USERS]
-    for job in jobs:
+    for job in jobs:  # a failure shows in the tests that call the same loops
         job.wait()
 
 

@@ -79,3 +79,40 @@ def test_interval_by_bisection_and_by_division_agree_with_searchsorted():
         assert interval(x, 0.0, t) == w
     for t in np.concatenate((regular, 0.5 * (regular[1:] + regular[:-1]))):
         assert interval(regular, step, t) == interval(regular, 0.0, t)
+
+
+def test_a_loop_without_a_cache_folder_is_compiled_without_the_cache(monkeypatch):
+    """numba refuses ``cache=True`` where it has no folder to write (a read-only
+    installation): the loop must still be defined, and give the same result."""
+    import pipeline.jit as jit
+
+    real, asked = jit.njit, []
+
+    def refusing(*args, **options):
+        asked.append(options.get("cache", False))
+        if options.get("cache"):
+            raise RuntimeError("cannot cache function 'f': no locator available for file")
+        return real(*args, **options)
+
+    monkeypatch.setattr(jit, "njit", refusing)
+
+    @jit.kernel()
+    def twice(x):
+        return 2 * x
+
+    assert twice(21) == 42 and asked == [True, False]
+
+
+def test_partition_keys_come_from_every_file_and_skip_staging(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipeline.storage import open_dataset, partition_keys
+
+    for folder in ("fleet=007", "fleet=B/month=2026-01", "_staging/other=1"):
+        (tmp_path / folder).mkdir(parents=True)
+        pq.write_table(pa.table({"x": [1.0]}), tmp_path / folder / "part.parquet")
+    assert partition_keys(tmp_path) == ("fleet", "month")
+    table = open_dataset(tmp_path).to_table()
+    assert sorted(table.column("fleet").to_pylist()) == ["007", "B"]
+    assert sorted(table.column("month").to_pylist(), key=str) == ["2026-01", None]

@@ -15,7 +15,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 #: Rank of each top-level module or subpackage of ``pipeline``; ``""`` is the package
 #: itself (``__version__``).
 RANKS = {
-    "": 0, "errors": 0,
+    "": 0, "errors": 0, "jit": 0,
     "storage": 1, "profiles": 1, "compiled": 1, "conicity_kernels": 1,
     "io": 2,
     "measurement": 3,

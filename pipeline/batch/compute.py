@@ -25,6 +25,7 @@ from ..flags import assess, rail_heads
 from ..measurement import load_profile, measured_profile, sections_error_mm
 from ..measurement.rails import rail_geometry, rail_placement
 from ..measurement.wheels import average_sections
+from ..profiles import builtin_profile
 from ..profiles.wear import wear_parameters
 from .inputs import read_table, record_points
 from .limits import LimitExceeded, failure_reason, limited
@@ -48,10 +49,17 @@ def stored_points(profile):
 
 
 def warm_up():
-    """A worker's first task: unpickling it imports this module and all a task needs. The
-    worker process exists for the run: its Arrow buffers come from the system allocator
-    from now on (see :func:`pipeline.batch.system_memory_pool`)."""
+    """A worker's first task: unpickling it imports this module and all a task needs, and
+    one built-in pair with and without roll loads numba's compiled loops (or compiles them,
+    the first time on a machine: half a minute or more), outside any unit's time and memory
+    limits. The worker process exists for the run: its Arrow buffers come from the system
+    allocator from now on (see :func:`pipeline.batch.system_memory_pool`)."""
     pa.set_memory_pool(pa.system_memory_pool())
+    wheel, rail = builtin_profile("S1002"), builtin_profile("60E1")
+    for roll in (False, True):
+        setup = Setup(wheel, wheel, rail, rail, placement="track")
+        result = analyse(setup, roll=roll)
+        assess(setup, result.table, result.curve)
     return os.getpid()
 
 

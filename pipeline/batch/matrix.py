@@ -241,12 +241,14 @@ def _survey_frames(survey_dir):
     names = ["unit_checksum", "rail_frame_right", "rail_frame_left"]
     if not path.is_dir() or not any(path.rglob("*.parquet")):
         return {}
-    dataset = open_dataset(path)
-    if not set(names) <= set(dataset.schema.names):
-        return {}
-    table = dataset.to_table(columns=names)
-    return {str(u): (r, l) for u, r, l in zip(*(table[n].to_pylist() for n in names))
-            if r in RAIL_FRAMES and l in RAIL_FRAMES}
+    frames = {}
+    for fragment in open_dataset(path).get_fragments():  # files of older runs may lack them
+        if not set(names) <= set(fragment.physical_schema.names):
+            continue
+        table = fragment.to_table(columns=names)
+        frames.update((str(u), (r, l)) for u, r, l in zip(*(table[n].to_pylist() for n in names))
+                      if r in RAIL_FRAMES and l in RAIL_FRAMES)
+    return frames
 
 
 def rail_cross_sections(survey_dir):
@@ -308,9 +310,9 @@ def prepared_wheels(fleet_dir, block):
 
 def _rails(sections, config):
     """``[[(right, left, right frame, left frame) per cross-section] per section]``: each rail
-    read once, in the frame the survey took it in (else the one
-    :func:`pipeline.measurement.rails.rail_placement` decides, as a survey does for a file
-    that does not say)."""
+    read once, in the frame the configuration states (``[rail] rail_frame``), else the one
+    the survey took it in, else the one :func:`pipeline.measurement.rails.rail_placement`
+    decides, as a survey does for a file that does not say."""
     files = sorted({f for s in sections for f in s.files})
     units = pa.array([u for s in sections for u in s.units], pa.string())
     table = ds.dataset(files, format="parquet").to_table(
@@ -328,7 +330,9 @@ def _rails(sections, config):
                     raise InputError(unit, "rail cross-section without profiles")
                 right = only[0]
             right, left = right or left, left or right
-            if frames is None:
+            if config.rail_frame != "auto":  # the configuration states it for every rail
+                frames = (config.rail_frame, config.rail_frame)
+            elif frames is None:
                 frames = tuple(rail_placement(rail, config.inclination, config.rail_frame)
                                ["frame"] for rail in (right, left))
             pairs.append((right, left, *frames))
