@@ -50,16 +50,16 @@ def stored_points(profile):
 
 def warm_up():
     """A worker's first task: unpickling it imports this module and all a task needs, and
-    one built-in pair with and without roll loads numba's compiled loops (or compiles them,
-    the first time on a machine: half a minute or more), outside any unit's time and memory
-    limits. The worker process exists for the run: its Arrow buffers come from the system
-    allocator from now on (see :func:`pipeline.batch.system_memory_pool`)."""
+    one built-in pair loads numba's compiled loops (or compiles them, the first time on a
+    machine: about 25 s), outside any unit's time and memory limits; those of the contact
+    with roll, which few runs use, load with the first unit that does (about 20 s more the
+    first time). The worker process exists for the run: its Arrow buffers come from the
+    system allocator from now on (see :func:`pipeline.batch.system_memory_pool`)."""
     pa.set_memory_pool(pa.system_memory_pool())
     wheel, rail = builtin_profile("S1002"), builtin_profile("60E1")
-    for roll in (False, True):
-        setup = Setup(wheel, wheel, rail, rail, placement="track")
-        result = analyse(setup, roll=roll)
-        assess(setup, result.table, result.curve)
+    setup = Setup(wheel, wheel, rail, rail, placement="track")
+    result = analyse(setup)
+    assess(setup, result.table, result.curve)
     return os.getpid()
 
 
