@@ -28,18 +28,19 @@ def measurements():
     return MEASUREMENTS
 
 
-#: Pairs that call the compiled loops: without roll (contact, the conicity by three methods,
-#: flange contact) and with roll.
+#: Pairs that call the compiled loops, in two groups of about equal compile time: without
+#: roll (contact, Klingel's conicity, flange contact), and with roll (then the conicity's
+#: harmonic linearisation and regression).
 _KERNEL_USERS = (
     "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
     "from pipeline.flags import assess; from pipeline.profiles import builtin_profile; "
     "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
-    "s = Setup(w, w, r, r, placement='track'); a = analyse(s); assess(s, a.table, a.curve); "
-    "[analyse(s, method=m, yhat_mm=[3.0]) for m in ('harmonic', 'regression')]",
+    "s = Setup(w, w, r, r, placement='track'); a = analyse(s); assess(s, a.table, a.curve)",
     "from pipeline.analysis import analyse; from pipeline.contact import Setup; "
     "from pipeline.profiles import builtin_profile; "
     "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
-    "analyse(Setup(w, w, r, r, placement='track'), roll=True)",
+    "s = Setup(w, w, r, r, placement='track'); analyse(s, roll=True, yhat_mm=[3.0]); "
+    "[analyse(s, method=m, yhat_mm=[3.0]) for m in ('harmonic', 'regression')]",
 )
 
 
