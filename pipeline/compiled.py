@@ -111,6 +111,16 @@ def _block_min(grid_z, z_wheel, offset, start, stop):
     return low
 
 
+@kernel(inline="always")
+def _visited_block(visit, first):
+    """The block a pruned search visits at step ``visit`` of ``n_blocks + 1``: the block
+    ``first`` (the previous shift's minimum, mostly the right one), then all blocks in order,
+    -1 for the second visit of ``first``."""
+    if visit == 0:
+        return first
+    return -1 if visit - 1 == first else visit - 1
+
+
 @kernel()
 def grid_minima(grid_z, z_wheel, n_shift, m):
     """For each shift k, the index of the first smallest ``grid_z[j] - z_wheel[(n_shift - 1
@@ -137,12 +147,9 @@ def grid_minima(grid_z, z_wheel, n_shift, m):
         best = np.float32(np.inf)
         at = 0
         for visit in range(n_blocks + 1):
-            if visit == 0:
-                b = first
-            else:
-                b = visit - 1
-                if b == first:
-                    continue
+            b = _visited_block(visit, first)
+            if b < 0:
+                continue
             if b < full and rail_min[b] - wheel_max[offset + b * BLOCK] > best:
                 continue
             start, stop = b * BLOCK, min(n, (b + 1) * BLOCK)
@@ -479,12 +486,9 @@ def _linearised_candidate(side, bounds, k, theta, first):
     best = np.float32(np.inf)
     at = 0
     for visit in range(n_blocks + 1):
-        if visit == 0:
-            b = first
-        else:
-            b = visit - 1
-            if b == first:
-                continue
+        b = _visited_block(visit, first)
+        if b < 0:
+            continue
         if b < full:
             w = offset + b * BLOCK
             if (rail_min[b] - wheel_max[w]) - t * extreme[w] > best:

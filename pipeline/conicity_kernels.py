@@ -148,20 +148,14 @@ def searchsorted_left(arr, keys):
             lo = 0
             hi = hi + 1 if hi < n else n
         last = key
-        while lo < hi:
-            mid = lo + ((hi - lo) >> 1)
-            if _less(arr[mid], key):
-                lo = mid + 1
-            else:
-                hi = mid
+        lo = hi = _bisect(arr, key, lo, hi)  # the next key starts from these bounds
         out[i] = lo
     return out
 
 
 @kernel(**_OPTIONS)
-def _lower_bound(arr, key):
-    """``np.searchsorted(arr, key, side="left")`` for a sorted ``arr``."""
-    lo, hi = 0, arr.size
+def _bisect(arr, key, lo, hi):
+    """The first index in ``[lo, hi)`` whose value is not below ``key`` (numpy's step)."""
     while lo < hi:
         mid = lo + ((hi - lo) >> 1)
         if _less(arr[mid], key):
@@ -169,6 +163,12 @@ def _lower_bound(arr, key):
         else:
             hi = mid
     return lo
+
+
+@kernel(**_OPTIONS)
+def _lower_bound(arr, key):
+    """``np.searchsorted(arr, key, side="left")`` for a sorted ``arr``."""
+    return _bisect(arr, key, 0, arr.size)
 
 
 @kernel(**_OPTIONS)
