@@ -6,7 +6,12 @@ pool (all cores) and prints the wall time, ``pairs_per_second: N`` (pairs = whee
 cases, end to end: read, average, compute, write) and the peak resident memory of the
 driver and of the largest worker process.
 
-Run: ``python benchmarks/bench_fleet.py [--wheelsets 2000] [--format miniprof|csv|parquet]``
+With ``--profile``, also each stage's share of the workers' time (:mod:`pipeline.stages`:
+index, read, check, smooth, average, pairs, flags, write, rows: the rest of a unit) and the
+driver's own steps (list, index, group, compute, manifest, commit, derived: wall-clock).
+
+Run: ``python benchmarks/bench_fleet.py [--wheelsets 2000] [--format miniprof|csv|parquet]
+[--profile]``
 """
 
 import argparse
@@ -26,6 +31,8 @@ def main():
     parser.add_argument("--format", default="miniprof", choices=("miniprof", "csv", "parquet"))
     parser.add_argument("--keep", type=Path, default=None,
                         help="generate into this folder (reused if it exists)")
+    parser.add_argument("--profile", action="store_true",
+                        help="print each stage's share of the time")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_fleet_"))
     archive = work / "archive"
@@ -56,6 +63,21 @@ def main():
     print(f"pairs_per_second: {summary.pairs / elapsed:.0f}")
     print(f"peak_rss_driver_mb: {driver_mb:.0f}")
     print(f"peak_rss_worker_mb: {worker_mb:.0f}")
+    if args.profile:
+        print_stages(summary)
+
+
+def print_stages(summary):
+    """The workers' seconds per stage and their shares, then the driver's steps."""
+    total = sum(summary.stages.values())
+    print(f"{'worker stage':<14}{'seconds':>9}{'share':>8}{'ms/unit':>9}")
+    for name, seconds in sorted(summary.stages.items(), key=lambda kv: -kv[1]):
+        per_unit = 1e3 * seconds / max(summary.new_units, 1)
+        print(f"{name:<14}{seconds:9.2f}{seconds / total:8.1%}{per_unit:9.2f}")
+    print(f"{'all':<14}{total:9.2f}")
+    print(f"{'driver step':<14}{'seconds':>9}")
+    for name, seconds in summary.driver.items():
+        print(f"{name:<14}{seconds:9.2f}")
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@ the process pool is tested where it is what a test is about (``tests/batch/test_
 """
 
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -40,7 +42,10 @@ _KERNEL_USERS = (
     "from pipeline.profiles import builtin_profile; "
     "w, r = builtin_profile('S1002'), builtin_profile('60E1'); "
     "s = Setup(w, w, r, r, placement='track'); analyse(s, roll=True, yhat_mm=[3.0]); "
-    "[analyse(s, method=m, yhat_mm=[3.0]) for m in ('harmonic', 'regression')]",
+    "[analyse(s, method=m, yhat_mm=[3.0]) for m in ('harmonic', 'regression')]; "
+    # the plausibility checks' and the smoothing's loops
+    "from pipeline.measurement import load_profile; "
+    "load_profile('tests/data/right-wheel-v1-pre-dry.whl', 'wheel')",
 )
 
 
@@ -51,9 +56,20 @@ def pytest_configure(config):
     meanwhile, compiles the same loops on its own."""
     if hasattr(config, "workerinput"):  # a pytest-xdist worker: the controller did it
         return
+    # Batch runs keep prepared wheels in a folder of the session's own, not the user's cache
+    # (the workers, started later, inherit it).
+    if "CONICITY_CACHE_DIR" not in os.environ:
+        config._conicity_cache = tempfile.mkdtemp(prefix="conicity-test-cache-")
+        os.environ["CONICITY_CACHE_DIR"] = config._conicity_cache
     jobs = [subprocess.Popen([sys.executable, "-c", code], cwd=REPO) for code in _KERNEL_USERS]
     for job in jobs:  # a failure shows in the tests that call the same loops
         job.wait()
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_conicity_cache", None)
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def missing(reason):

@@ -17,7 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 #: its public face: it re-exports the library and sits above it, so no library module may
 #: import it.
 RANKS = {
-    "errors": 0, "tables": 0,
+    "errors": 0, "tables": 0, "jit": 0, "stages": 0,
     "profiles": 1, "rules": 1,
     "io": 2,
     "measurement": 3,

@@ -20,9 +20,10 @@ import pyarrow as pa
 from ..engine.analysis import analyse, en15302_parameters
 from ..app.pair import (assemble, frame_columns, rail_frames, rail_warnings, reader_notes,
                         side_warnings, track_frames, track_values, wheel_diameters,
-                        wheel_from_sections, wheel_from_specs)
+                        wheel_from_specs)
 from ..engine.setup import Setup
 from ..errors import InputError
+from ..stages import stage, take
 from ..engine.gauge_map import gauge_sweep, worst_gauge
 from ..engine.flags import assess, rail_heads
 from ..measurement import load_profile, measured_profile, sections_error_mm
@@ -35,6 +36,7 @@ from ..profiles import builtin_profile
 from ..profiles.rail_wear import rail_wear
 from ..rules.mileage import measurement_mileage
 from .inputs import read_table, record_points
+from .prepared import prepared_wheel
 from .resources import LimitExceeded, failure_reason, limited
 from .store import OutputStore
 from .units import with_records
@@ -169,11 +171,13 @@ def _rail_frames(config, rails, names):
 
 
 def _pair(setup, config, wear=None, heads=None):
-    result = analyse(setup, step_mm=config.step_mm, y_max_mm=config.y_max_mm,
-                     method=config.method, roll=config.roll)
+    with stage("pairs"):
+        result = analyse(setup, step_mm=config.step_mm, y_max_mm=config.y_max_mm,
+                         method=config.method, roll=config.roll)
     table, curve = result.table, result.curve
-    flagged = assess(setup, table, curve, wear=wear, heads=heads, jump_lines=False,
-                     yhat_max_mm=max(AMPLITUDES_MM))
+    with stage("flags"):
+        flagged = assess(setup, table, curve, wear=wear, heads=heads, jump_lines=False,
+                         yhat_max_mm=max(AMPLITUDES_MM))
     at = curve.at(np.array(AMPLITUDES_MM, dtype=float))
     values = {f"tan_gamma_e_{k}mm": float(v) for k, v in zip(AMPLITUDES_MM, at)}
     lam = np.interp(3.0, curve.yhat_mm, curve.wavelength_m, left=np.nan, right=np.nan) \
@@ -206,9 +210,10 @@ def _gauge_range(setup, config, load_case):
     if not config.gauge_range_mm:
         return {"worst_gauge_mm": None, "worst_gauge_tan_gamma_e": None}
     gauges = np.asarray(config.gauge_range_mm)
-    values = gauge_sweep(setup, gauges + load_case.gauge_change_mm,
-                         config.gauge_range_amplitude_mm, config.step_mm, config.y_max_mm,
-                         config.method, config.roll)
+    with stage("flags"):
+        values = gauge_sweep(setup, gauges + load_case.gauge_change_mm,
+                             config.gauge_range_amplitude_mm, config.step_mm, config.y_max_mm,
+                             config.method, config.roll)
     gauge, value = worst_gauge(gauges, values)
     return {"worst_gauge_mm": gauge, "worst_gauge_tan_gamma_e": value}
 
@@ -291,7 +296,8 @@ def _curve_rows(tables, partition, keys, table, curve, curve_flags):
 
 def _read(records, loaded):
     """``[(points, metadata), ...]`` of the unit's profiles; the metadata are the record's keys."""
-    return [(record_points(r, loaded), {**dict(r.keys), "source": r.path}) for r in records]
+    with stage("read"):
+        return [(record_points(r, loaded), {**dict(r.keys), "source": r.path}) for r in records]
 
 
 def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
@@ -301,12 +307,13 @@ def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
     :func:`~.limits.limited`) becomes a reject; the others go on. A failed unit's rows are
     dropped: they are collected apart and added to the task's tables only on success.
     """
+    take()  # what the process counted between tasks is not this task's
     tables = _Tables()
     done, rejects, pairs, cache = [], [], 0, {}
     for unit in units:
         own = _Tables()
         try:
-            with limited(*limits):
+            with limited(*limits), stage("rows"):
                 pairs_of_unit = compute_unit(unit, own, cache)
         except (Exception, LimitExceeded) as err:  # noqa: BLE001 - one odd unit must not stop the night's run
             cache.clear()  # a limit may have struck while the cache was being filled
@@ -317,9 +324,10 @@ def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
         tables.merge(own)
         pairs += pairs_of_unit
         done.append(unit.checksum)
-    tables.stage(OutputStore(out_dir), run_id, task_id)
+    with stage("write"):
+        tables.stage(OutputStore(out_dir), run_id, task_id)
     return {"processed": done, "rejects": rejects, "pairs": pairs,
-            "profiles": sum(len(unit.records) for unit in units)}
+            "profiles": sum(len(unit.records) for unit in units), "stages": take()}
 
 
 def unit_limits(config):
@@ -346,8 +354,8 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     for side in ("right", "left"):
         read = [(p, m) for p, m in profiles if m.get("side") == side]
         name = f"{'/'.join(map(str, unit.key[:3]))} {side} wheel"
-        wheels[side] = wheel_from_sections(read, name, config.smoothing, config.error_mm,
-                                           config.min_sections)
+        wheels[side] = prepared_wheel(config.prepared_wheels, read, name, config.smoothing,
+                                      config.error_mm, config.min_sections)
         ids = sorted({str(m["wheel_id"]) for _, m in read if m.get("wheel_id")})
         wheel_ids[side] = ", ".join(ids) or None
     diameters = wheel_diameters(wheels["right"], wheels["left"], default_mm=config.diameter_mm,

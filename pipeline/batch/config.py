@@ -54,10 +54,14 @@ RANGES = {
     "odometer_max_km": (1_000.0, 1e9),     # 1e9 km: 25,000 times round the earth
     "mileage_tolerance_km": (0.0, 100_000.0),
     "due_weeks": (1, 520),                 # the due list looks ahead at most 10 years
+    "prepared_wheels_max_mb": (1, 10_000_000),
 }
 #: Defaults of the per-unit limits of a batch run (``[batch]``).
 UNIT_TIME_LIMIT_S = 120.0
 UNIT_MEMORY_LIMIT_MB = 4096
+#: Largest size of the folder of prepared wheels by default (``[batch]
+#: prepared_wheels_max_mb``; about 45 KB a wheel), MiB.
+PREPARED_WHEELS_MAX_MB = 4096
 #: Default wheelsets (fleet) or rail cross-sections (survey) per dask task (``[dask]``).
 UNITS_PER_TASK = 40
 #: Defaults of a fleet x line job's task grid (``[matrix]``): about this many rail
@@ -167,6 +171,9 @@ class RunConfig:
     unit_time_limit_s: float = UNIT_TIME_LIMIT_S
     unit_memory_limit_mb: int = UNIT_MEMORY_LIMIT_MB
     keep_result_on_reject: bool = True
+    #: Folder of prepared wheels (:mod:`pipeline.batch.prepared`), None: not kept.
+    prepared_wheels: str | None = None
+    prepared_wheels_max_mb: int = PREPARED_WHEELS_MAX_MB
     text: str = field(default="", repr=False)
 
     def fleet_limits(self, fleet):
@@ -422,8 +429,12 @@ def config_from_text(text, path, stored=False):
     where = _Where(path, "batch")
     batch = _take(top["batch"], {"unit_time_limit_s": (float, UNIT_TIME_LIMIT_S),
                                  "unit_memory_limit_mb": (int, UNIT_MEMORY_LIMIT_MB),
-                                 "keep_result_on_reject": (bool, True)}, where)
-    _in_range(batch, ["unit_time_limit_s", "unit_memory_limit_mb"], where)
+                                 "keep_result_on_reject": (bool, True),
+                                 "prepared_wheels": (str, ""),
+                                 "prepared_wheels_max_mb": (int, PREPARED_WHEELS_MAX_MB)},
+                  where)
+    _in_range(batch, ["unit_time_limit_s", "unit_memory_limit_mb", "prepared_wheels_max_mb"],
+              where)
 
     _check_load_cases(path, rail["gauge_mm"], inclination, wheelset["back_to_back_mm"],
                       load_cases)
@@ -457,9 +468,21 @@ def config_from_text(text, path, stored=False):
         units_per_task=dask_table["units_per_task"],
         unit_time_limit_s=batch["unit_time_limit_s"],
         unit_memory_limit_mb=batch["unit_memory_limit_mb"],
-        keep_result_on_reject=batch["keep_result_on_reject"], text=text, **limit_values,
+        keep_result_on_reject=batch["keep_result_on_reject"],
+        prepared_wheels=_prepared_folder(batch["prepared_wheels"]),
+        prepared_wheels_max_mb=batch["prepared_wheels_max_mb"], text=text, **limit_values,
         **matrix, **gauge_range, **geometry,
     )
+
+
+def _prepared_folder(value):
+    """The folder of prepared wheels ``[batch] prepared_wheels`` names: "" the user's cache
+    (:func:`pipeline.batch.prepared.default_folder`), ``"off"`` none (None)."""
+    from .prepared import default_folder
+
+    if value.strip().lower() == "off":
+        return None
+    return str(Path(value).expanduser()) if value.strip() else str(default_folder())
 
 
 def _track_geometry(table, job, base, where, read=True):

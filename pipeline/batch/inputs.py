@@ -28,6 +28,7 @@ from ..errors import InputError
 from ..io import READERS
 from ..io import read_profiles as read_all_profiles
 from ..measurement.smoothing import device_error_mm
+from ..stages import timed
 from .resources import LimitExceeded, failure_reason, limited
 
 #: Metadata keys kept for grouping and for the output tables.
@@ -188,6 +189,7 @@ def file_checksum(path):
     return digest.hexdigest()
 
 
+@timed("read")
 def read_profiles(path):
     """All profiles of one file: ``[(points, metadata), ...]`` (every profile of a Parquet
     table or a multi-profile MiniProf file, :func:`pipeline.io.read_profiles`)."""

@@ -50,10 +50,12 @@ import pyarrow.parquet as pq
 from .. import __version__
 from . import system_memory_pool
 from ..errors import InputError
+from ..stages import add, stage, take
 from .compute import fleet_task, manifest_task, survey_task, unit_limits, warm_up
 from .inputs import (SHARDS, index_into, list_inputs, lost_index, read_reject_key,
                      read_shards, read_table, write_ipc)
 from .forecast_table import write_forecasts
+from .prepared import prune
 from .sections import write_sections
 from .store import OutputStore, new_run_id, partition_path
 from .units import rail_units, save_task_records, unit_files, wheelset_units, with_records
@@ -83,11 +85,36 @@ class RunSummary:
     seconds: float = 0.0
     recovered: tuple = ((), ())
     warnings: list = field(default_factory=list)
+    #: Seconds per stage summed over the tasks (:mod:`pipeline.stages`), and the driver's
+    #: own wall-clock seconds per step (``start``, ``list``, ``group``, ``commit``, ...).
+    stages: dict = field(default_factory=dict)
+    driver: dict = field(default_factory=dict)
 
     def line(self):
         return (f"run {self.run_id}: {self.inputs} input files, {self.new_units} new units, "
                 f"{self.pairs} pairs computed, {len(self.rejects)} rejects, "
                 f"{self.seconds:.1f} s")
+
+
+def _timed(name, function, *args):
+    """``(function(*args), seconds per stage)`` of a task, its own time counted as ``name``
+    (:mod:`pipeline.stages`)."""
+    take()  # what the process counted between tasks is not this task's
+    with stage(name):
+        result = function(*args)
+    return result, take()
+
+
+class _Clock:
+    """The driver's wall-clock seconds per step, into ``steps`` (a dict)."""
+
+    def __init__(self, steps):
+        self.steps, self.last = steps, time.perf_counter()
+
+    def lap(self, name):
+        now = time.perf_counter()
+        self.steps[name] = self.steps.get(name, 0.0) + now - self.last
+        self.last = now
 
 
 def _chunks(items, size):
@@ -453,6 +480,8 @@ class _Staged:
     rejected_paths: set = field(default_factory=set)  # files rejected in this run
     open_rejects: dict = field(default_factory=dict)  # see _open_rejects
     resolved: set = field(default_factory=set)  # (rejects file, row) this run resolves
+    stages: dict = field(default_factory=dict)  # the tasks' seconds per stage
+    driver: dict = field(default_factory=dict)  # the driver's seconds per step
 
 
 def _open_rejects(store):
@@ -509,8 +538,10 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
     its memory does not grow with the archive.
     """
     scratch = store.scratch(run_id)
+    clock = _Clock({})
     listed = list_inputs(config.inputs, scratch / "inputs.list")
-    staged = _Staged(listed.count)
+    staged = _Staged(listed.count, driver=clock.steps)
+    clock.lap("list")
     for folder in listed.empty:
         if strict:
             raise InputError(folder, "input folder holds no profile file "
@@ -526,10 +557,15 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
         return lost_index(listed.path, *ranges[i], str(scratch), i, store, run_id,
                           f"not indexed: {reason}")
 
-    indexed = workers.compute([dask.delayed(index_into)(listed.path, start, stop,
-                                                        str(scratch), i, store, run_id, limits)
-                               for i, (start, stop) in enumerate(ranges)],
-                              lambda result: progress.advance(), lost_index_task)
+    timed = workers.compute([dask.delayed(_timed)("index", index_into, listed.path, start,
+                                                  stop, str(scratch), i, store, run_id, limits)
+                             for i, (start, stop) in enumerate(ranges)],
+                            lambda result: progress.advance(),
+                            lambda i, reason: (lost_index_task(i, reason), {}))
+    indexed = [result for result, _ in timed]
+    for _, seconds in timed:
+        add(staged.stages, seconds)
+    clock.lap("index")
     unreadable = [read_table(f).filter(pc.is_valid(pc.field("reject"))) for f, _, _ in indexed]
     paths, checksums, reasons = ([v for t in unreadable for v in t.column(k).to_pylist()]
                                  for k in ("path", "checksum", "reject"))
@@ -551,8 +587,10 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
         try:
             limit = max(RECORDS_PER_GROUP, RECORDS_PER_WORKER * workers.count)
             for number, (first, stop) in enumerate(_shard_groups(counts, limit)):
+                clock.lap("compute")
                 group = _group(config, store, run_id, done, staged,
                                read_shards(indexed, first, stop), number, tasks)
+                clock.lap("group")
                 tasks += len(group.tasks)
                 progress.advance(group.skipped)  # rejects and done units: no task for them
                 if len(pending) == 2:
@@ -563,6 +601,7 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
                                                      group.lost), group))
             for future, group in pending:
                 _collect(store, config, staged, future.result(), group)
+            clock.lap("compute")
         except BaseException:
             workers.stop()  # the groups in flight fail at once instead of running on
             raise
@@ -678,6 +717,8 @@ def _collect(store, config, staged, results, group):
     processed = [c for r in results for c in r["processed"]]
     staged.rejects += [x for r in results for x in r["rejects"]]
     staged.pairs += sum(r["pairs"] for r in results)
+    for r in results:
+        add(staged.stages, r.get("stages", {}))
     staged.new_units += len(group.new)
     write_ipc(group.processed_file, pa.table({"checksum": pa.array(processed, pa.string())}))
     staged.processed_files.append(group.processed_file)
@@ -703,7 +744,9 @@ def _run(config, out_dir, scheduler, workers, progress, strict=False):
         raise
     del done
     summary = RunSummary(run_id, staged.inputs, staged.new_units, staged.pairs, staged.rejects,
-                         time.perf_counter() - start, recovered, staged.warnings)
+                         time.perf_counter() - start, recovered, staged.warnings,
+                         staged.stages, staged.driver)
+    clock = _Clock(summary.driver)
     if not staged.new_units and not staged.rejects and not staged.resolved:
         store.discard(run_id)
         _derived(store, config)  # repairs a run killed after its commit
@@ -729,8 +772,13 @@ def _run(config, out_dir, scheduler, workers, progress, strict=False):
         workers.stop()
         store.discard(run_id)
         raise
+    clock.lap("manifest")
     store.commit(run_id, staged.delete)
+    clock.lap("commit")
     _derived(store, config)
+    clock.lap("derived")
+    if config.prepared_wheels:
+        prune(config.prepared_wheels, config.prepared_wheels_max_mb)
     summary.seconds = time.perf_counter() - start
     return summary
 

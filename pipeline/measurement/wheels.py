@@ -58,6 +58,7 @@ from scipy.ndimage import uniform_filter1d
 from ..errors import InputError
 from ..profiles import PointsProfile
 from ..profiles.plausibility import check_extent, clean_points, thin_points
+from ..stages import timed
 from .smoothing import (DEFAULT_ERROR_MM, DEFAULT_METHOD, RESAMPLE_STEP_MM, curve_parameter,
                         point_spacing, prepare_material)
 
@@ -143,6 +144,7 @@ def arc_from_taperline(y_mm, z_mm):
     return t - (t[before] + share * (t[after] - t[before]))
 
 
+@timed("average")
 def average_sections(sections, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
                      step_mm=RESAMPLE_STEP_MM, min_sections=MIN_SECTIONS):
     """Average the measured sections of one wheel into one profile.
@@ -257,6 +259,7 @@ def step_mismatch(sections, numbers, ratio=SECTION_STEP_RATIO):
             f"stations; tan gamma_e at yhat 1-2 mm may differ from sections measured alike")
 
 
+@timed("check")
 def _checked_section(y_mm, z_mm, source, warnings):
     """One section as a single profile would be checked, in measuring order from the
     flange back; outliers removed (a warning naming ``source``)."""

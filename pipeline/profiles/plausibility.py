@@ -46,9 +46,10 @@ from its wheel instead of refusing the wheel.
 from __future__ import annotations
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from ..errors import InputError
+from ..stages import timed
+from .trace_kernels import earlier_segments, local_deviation_loop
 
 #: Points either side whose medians form the chord a point is compared with. 4 points of
 #: a gauge 0.1 .. 0.5 mm apart span 0.4 .. 2 mm: short enough that the chord follows the
@@ -162,47 +163,8 @@ def local_deviation(y_mm, z_mm, half_window=HALF_WINDOW):
     chord : ndarray
         Per point: the length of that chord, mm.
     """
-    p = np.column_stack([y_mm, z_mm]).astype(float)
-    n, w = p.shape[0], int(half_window)
-    med = _medians(sliding_window_view(p, w, axis=0))  # med[j]: points j .. j+w-1
-    i = np.arange(n)
-    first = np.clip(i - w, 0, n - w)       # window just before i
-    second = np.clip(i + 1, 0, n - w)      # window just after i
-    a, b = med[first], med[second]
-    lo_t, hi_t = np.zeros(n), np.ones(n)
-    for k in [*range(1, w), *range(n - w, n - 1)]:  # one side shorter than the window
-        a[k] = med[k - w] if k >= w else _medians(p[:k].T)
-        b[k] = med[k + 1] if k + 1 <= n - w else _medians(p[k + 1:k + 1 + w].T)
-    # At the two ends the chord is between the next two windows, extended to the end.
-    a[0], b[0] = med[min(1, n - w)], med[min(1 + w, n - w)]
-    a[-1], b[-1] = med[max(n - 1 - w, 0)], med[max(n - 1 - 2 * w, 0)]
-    lo_t[0] = lo_t[-1] = -2.0
-    with np.errstate(all="ignore"):
-        ab = b - a
-        length2 = (ab ** 2).sum(axis=1)
-        t = np.where(length2 > 0, ((p - a) * ab).sum(axis=1) / np.where(length2 > 0, length2, 1),
-                     0.0)
-        t = np.clip(t, lo_t, hi_t)
-        d = np.hypot(*(p - a - t[:, None] * ab).T)
-        chord = np.sqrt(length2)
-    return np.where(np.isfinite(d), d, np.inf), np.where(np.isfinite(chord), chord, np.inf)
-
-
-def _medians(windows):
-    """Median over the last axis, as :func:`numpy.median` gives it (the middle value, or
-    the mean of the middle two; NaN where a window holds a NaN), for all the short windows
-    at once instead of its general machinery per window: of 4 values, the second and third
-    smallest from their pairs' minima and maxima; otherwise from a sort."""
-    if windows.shape[-1] == 4:
-        x = [windows[..., i] for i in range(4)]
-        low = np.maximum(np.minimum(x[0], x[1]), np.minimum(x[2], x[3]))
-        high = np.minimum(np.maximum(x[0], x[1]), np.maximum(x[2], x[3]))
-        return (low + high) / 2.0  # NaN propagates through minimum and maximum
-    ordered = np.sort(windows, axis=-1)
-    m = ordered.shape[-1]
-    middle = ordered[..., m // 2] if m % 2 else \
-        (ordered[..., m // 2 - 1] + ordered[..., m // 2]) / 2.0
-    return np.where(np.isnan(ordered[..., -1]), np.nan, middle)
+    p = np.ascontiguousarray(np.column_stack([y_mm, z_mm]), dtype=float)
+    return local_deviation_loop(p, int(half_window))
 
 
 def isolated_outliers(y_mm, z_mm, floor_mm=FLOOR_MM, mad_factor=MAD_FACTOR,
@@ -285,50 +247,25 @@ def repeated_points(y_mm, z_mm, tol_mm=REPEAT_TOL_MM, min_points=REPEAT_MIN_POIN
         Per repeated point: the nearer end of the earlier segment nearest to it; -1
         elsewhere.
     """
-    from scipy.spatial import cKDTree
-
-    p = np.column_stack([y_mm, z_mm]).astype(float)
+    p = np.ascontiguousarray(np.column_stack([y_mm, z_mm]), dtype=float)
     n = p.shape[0]
     repeat, source = np.zeros(n, dtype=bool), np.full(n, -1)
-    # Far-off points (outliers, removed next) would overflow the neighbour search; the check
-    # runs again on the cleaned points when they are made a profile.
+    # Far-off points (outliers, removed next) would overflow the distances; the check runs
+    # again on the cleaned points when they are made a profile.
     if n < 2 * min_points or not (np.abs(p) <= MAX_COORDINATE_MM).all():
         return repeat, source
     step = np.hypot(*np.diff(p, axis=0).T)
-    arc = np.r_[0.0, np.cumsum(step)]
     # A point within tol_mm of a segment lies within tol_mm + half its length of its nearer end.
     short = step[step <= segment_mm]
     reach = tol_mm + 0.5 * (float(short.max()) if short.size else 0.0)
-    pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
-    if pairs.size == 0:
-        return repeat, source
-    j, i = pairs.min(axis=1), pairs.max(axis=1)        # j earlier, i later
-    k = np.concatenate([j - 1, j])                     # segments (k, k + 1) touching j
-    i = np.concatenate([i, i])
-    ok = (k >= 0) & (k + 1 < i)
-    k, i = k[ok], i[ok]
-    ok = (step[k] <= segment_mm) & (arc[i] - arc[k + 1] >= exclude_mm)
-    k, i = k[ok], i[ok]
-    if i.size == 0:
-        return repeat, source
-    a, ab = p[k], p[k + 1] - p[k]
-    with np.errstate(all="ignore"):
-        t = np.clip(((p[i] - a) * ab).sum(axis=1) / np.maximum((ab ** 2).sum(axis=1), 1e-300),
-                    0.0, 1.0)
-    d = np.hypot(*(p[i] - a - t[:, None] * ab).T)
-    best = np.full(n, np.inf)
-    np.minimum.at(best, i, d)
+    best, nearest = earlier_segments(p, reach, segment_mm, exclude_mm)
     near = best <= tol_mm
     # keep runs of at least min_points consecutive points
     edges = np.diff(np.r_[0, near.astype(np.int8), 0])
     for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
         if stop - start >= min_points:
             repeat[start:stop] = True
-    order = np.lexsort((d, i))                         # per point its nearest segment first
-    first_i, nearer = i[order], (k + (t >= 0.5))[order]
-    first = np.r_[True, first_i[1:] != first_i[:-1]]
-    source[first_i[first]] = nearer[first]
-    source[~repeat] = -1
+    source[repeat] = nearest[repeat]
     return repeat, source
 
 
@@ -356,6 +293,7 @@ def _remove_repeats(points, notes, line_numbers):
     return points[~repeat], line_numbers
 
 
+@timed("check")
 def clean_points(points, source, notes=None, line_numbers=None, strict=True):
     """Points with repeated stretches and isolated outliers removed; refused when they are
     not a gauge trace.

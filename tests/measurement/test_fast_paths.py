@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from pipeline.measurement import load_profile
-from pipeline.measurement.smoothing import adaptive, joins
-from pipeline.measurement.smoothing.whittaker import penalty
+from pipeline.measurement.smoothing import adaptive, banded, joins
+from pipeline.measurement.smoothing.whittaker import _penalty_value, penalty, whittaker
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 #: Real MiniProf wheel files whose smoothing places joined junctions again (10 to 21 each).
@@ -37,49 +37,79 @@ def refine_calls():
     return calls
 
 
+def _scan_objectives(data, free, breaks, kinds, join, k, gaps):
+    """The objective of the placement with junction ``k`` at each of ``gaps``: a full
+    :func:`whittaker` fit (LAPACK) each, its squared residuals plus its penalty."""
+    no_slope = np.zeros(data.shape[1] - 1)
+    values = []
+    for g in gaps:
+        cut = np.zeros(free.size, dtype=bool)
+        for b in np.append(np.delete(breaks, k), g):
+            cut[max(0, b - 2):b + 1] = True
+        lam = np.where(cut, 0.0, free)
+        trial = breaks.copy()
+        trial[k] = g
+        f = whittaker(data, lam, trial[join], kinds[join])
+        values.append(float(np.sum((data - f) ** 2)) + sum(
+            _penalty_value(row, lam, trial[join], kinds[join], no_slope) for row in f))
+    return np.array(values)
+
+
 def _scanned(data, h, s, breaks, kinds, join):
-    """The placement by a full Whittaker fit per candidate gap, one junction after another."""
+    """The placement by a full Whittaker fit per candidate gap, one junction after another;
+    also the smallest relative gap between the best and the second best candidate."""
     breaks = breaks.copy()
     n = data.shape[1]
     reach = max(1, int(round(joins.JOIN_REFINE_MM / s)))
     free = penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s)
+    closest = np.inf
     for k in join:
         below = breaks[k - 1] + 4 if k > 0 else 3
         above = breaks[k + 1] - 4 if k + 1 < len(breaks) else n - 5
         gaps = np.arange(max(breaks[k] - reach, below), min(breaks[k] + reach, above) + 1)
-        values = joins._scan_objectives(data, free, breaks, kinds, join, k, gaps)
+        values = _scan_objectives(data, free, breaks, kinds, join, k, gaps)
+        if values.size > 1:
+            best, second = np.sort(values)[:2]
+            closest = min(closest, (second - best) / best)
         breaks[k] = gaps[int(np.argmin(values))]
-    return breaks
+    return breaks, closest
 
 
 def test_joined_junctions_are_placed_as_a_full_fit_per_candidate_places_them(refine_calls):
+    # The compiled placement against LAPACK fits: the same gaps, while the best and the
+    # second best candidate differ by far more than the rounding of either fit.
     assert len(refine_calls) == 3 and sum(len(c[5]) for c in refine_calls) == 52
-    moved = 0
+    moved, closest = 0, np.inf
     for data, h, s, breaks, kinds, join in refine_calls:
         placed = joins._refine_joined(data, h, s, breaks, kinds, join)
-        np.testing.assert_array_equal(placed, _scanned(data, h, s, breaks, kinds, join))
+        reference, apart = _scanned(data, h, s, breaks, kinds, join)
+        np.testing.assert_array_equal(placed, reference)
         moved += int(np.count_nonzero(placed != breaks))
+        closest = min(closest, apart)
     assert moved >= 20  # the placement matters: most junctions move
-
-
-def test_candidate_objectives_equal_the_full_fits_to_1e_10(refine_calls):
-    # The fits on the points near the junctions, the rest eliminated, against a full
-    # Whittaker fit per candidate: the objectives agree to 1e-10 (measured: 8e-13), while
-    # the best and the second best candidate differ by 7e-7 at the least.
-    closest = np.inf
-    for data, h, s, breaks, kinds, join in refine_calls:
-        reach = max(1, int(round(joins.JOIN_REFINE_MM / s)))
-        free = penalty(0.25 * (h[:-3] + h[1:-2] + h[2:-1] + h[3:]), s)
-        fits = joins._JoinedFits(data, free, breaks, kinds, join, reach)
-        breaks = breaks.copy()
-        for k in join:
-            gaps = np.arange(breaks[k] - reach, breaks[k] + reach + 1)
-            full = joins._scan_objectives(data, free, breaks, kinds, join, k, gaps)
-            np.testing.assert_allclose(fits.objectives(breaks, k, gaps), full, rtol=1e-10)
-            best, second = np.sort(full)[:2]
-            closest = min(closest, (second - best) / best)
-            breaks[k] = gaps[int(np.argmin(full))]
     assert closest > 1e-7
+
+
+def _compiled_fit(data, lam, joins, kinds):
+    """The joined fit by the compiled loops of the placement (no prefix reused)."""
+    n = data.shape[1]
+    low, inverse, f = np.empty((n, 6)), np.empty(n), np.empty_like(data)
+    banded._build(lam, joins.astype(np.int64), kinds.astype(np.int64),
+                  1e3 * max(1.0, lam.max()), low)
+    assert banded._factor(low, inverse, 0)
+    banded._forward(low, inverse, np.ascontiguousarray(data), f, 0)
+    banded._backward(low, inverse, f)
+    return f
+
+
+def test_compiled_fit_equals_lapack_whittaker(refine_calls):
+    # The joins weigh 1e3 times the largest penalty: the equations are stiff, and the two
+    # factorisations round apart by about 1e-9 mm (measured: 1.2e-9).
+    for data, h, s, breaks, kinds, join in refine_calls:
+        lam = joins._cut_penalty(h, s, breaks)
+        expected = whittaker(data, lam, breaks[join], kinds[join])
+        got = _compiled_fit(data, lam, breaks[join], kinds[join])
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-8)
 
 
 def _local_deviation_by_window(y, z, w):

@@ -13,7 +13,7 @@ The arithmetic is that of the array code, to the bit: the same cells (the unifor
 division, or bisection), the same quadratic roots and safeguards, the same iteration
 counts, numpy's pairwise summation of sums and means (:func:`pairwise_sum`) and numpy's
 bisection (:func:`searchsorted_left`). NaN and infinities follow numpy's rules (numba's
-numpy error model, :data:`pipeline.engine.kernels.jit.OPTIONS`: a division by zero gives
+numpy error model, :data:`pipeline.jit.OPTIONS`: a division by zero gives
 inf or NaN, as the array code's silenced divisions did). The callers' tests pin the
 numbers.
 
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from ...jit import kernel
 
 #: Index 0 as an int64: a literal 0 handed to another loop would compile that loop for the
 #: constant (numba's ``Literal[int](0)``) besides int64, a second specialisation.

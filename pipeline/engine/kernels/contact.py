@@ -22,7 +22,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from .jit import kernel
+from ...jit import kernel
 
 #: Grid points per block of the pruned minimum search (a power of two: the wheel's block
 #: maxima come from log2(BLOCK) doublings).

@@ -15,6 +15,7 @@ from .adaptive import smooth_adaptive, smooth_arcs
 from .curve import curve_parameter
 from .noise import DEFAULT_ERROR_MM
 from .spline import smooth_spline
+from ...stages import timed
 
 #: Spacing of the resampled profile, mm.
 RESAMPLE_STEP_MM = 0.05
@@ -63,6 +64,7 @@ def prepare_points(y_mm, z_mm, method=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
     return grid, z
 
 
+@timed("smooth")
 def prepare_material(y_mm, z_mm, method=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
                      step_mm=RESAMPLE_STEP_MM, kind="rail", name="profile"):
     """:func:`prepare_points`, and the material behind the grid: ``(y_grid, z_grid,

@@ -23,16 +23,19 @@ from pipeline.engine.analysis import analyse
 from pipeline.engine.flags import assess
 from pipeline.engine.gauge_map import gauge_map, gauge_sweep
 import pipeline.engine.kernels
-from pipeline.engine.kernels import jit
+from pipeline import jit
 from pipeline.engine.setup import Setup
 from pipeline.measurement import load_profile
 from pipeline.profiles import PointsProfile, builtin_profile
 
 from conftest import DATA
 
-#: The kernel modules (every module of pipeline.engine.kernels).
+#: The kernel modules: every module of pipeline.engine.kernels, and the loops of the
+#: plausibility checks and of the smoothing.
 MODULES = tuple(importlib.import_module(f"pipeline.engine.kernels.{module.name}")
-                for module in pkgutil.iter_modules(pipeline.engine.kernels.__path__))
+                for module in pkgutil.iter_modules(pipeline.engine.kernels.__path__)) + (
+    importlib.import_module("pipeline.profiles.trace_kernels"),
+    importlib.import_module("pipeline.measurement.smoothing.banded"))
 
 needs_jit = pytest.mark.skipif(numba.config.DISABLE_JIT,
                                reason="NUMBA_DISABLE_JIT: the loops are plain functions")
@@ -154,7 +157,9 @@ def _real_use():
 ENTRY_POINTS = ("contact.side_contact_points", "contact.local_contact_point",
                 "contact.wheel_search_grid", "contact.roll_contact",
                 "contact.rolled_contact_points", "conicity.piecewise", "conicity.klingel",
-                "conicity.harmonic", "conicity.regression_nodes")
+                "conicity.harmonic", "conicity.regression_nodes",
+                "trace_kernels.local_deviation_loop", "trace_kernels.earlier_segments",
+                "banded.refine_joined")
 
 
 def _signatures_after_real_use():
