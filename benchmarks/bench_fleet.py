@@ -6,12 +6,18 @@ pool (all cores) and prints the wall time, ``pairs_per_second: N`` (pairs = whee
 cases, end to end: read, average, compute, write) and the peak resident memory of the
 driver and of the largest worker process.
 
+With ``--rerun``, a second run over the same archive with another set-up (the rails at
+1:20 instead of 1:40, into a new folder) follows the first and prints its own
+``rerun_pairs_per_second``: it finds every wheel prepared by the first (the prepared
+wheels, :mod:`pipeline.batch.prepared`, are kept in a folder of the benchmark's own, empty
+when it starts) and pays for the index and the pairs only.
+
 With ``--profile``, also each stage's share of the workers' time (:mod:`pipeline.stages`:
 index, read, check, smooth, average, pairs, flags, write, rows: the rest of a unit) and the
 driver's own steps (list, index, group, compute, manifest, commit, derived: wall-clock).
 
 Run: ``python benchmarks/bench_fleet.py [--wheelsets 2000] [--format miniprof|csv|parquet]
-[--profile]``
+[--rerun] [--profile]``
 """
 
 import argparse
@@ -33,6 +39,8 @@ def main():
                         help="generate into this folder (reused if it exists)")
     parser.add_argument("--profile", action="store_true",
                         help="print each stage's share of the time")
+    parser.add_argument("--rerun", action="store_true",
+                        help="then run again with the rails at 1:20 (prepared wheels reused)")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_fleet_"))
     archive = work / "archive"
@@ -43,28 +51,30 @@ def main():
                         args.format, "--parts", "fleet"], check=True,
                        stdout=subprocess.DEVNULL)
         print(f"generated {args.wheelsets} wheelsets in {time.perf_counter() - start:.1f} s")
-    config = work / "fleet.toml"
-    # The generated files name no instrument serial (read as exact exports): state the
-    # gauge's error.
-    config.write_text(f'job = "fleet"\ninputs = ["{archive}"]\n[rail]\nright = "60E1"\n'
-                      '[measurement]\nerror_mm = 0.025\n')
-    out = work / f"out-{time.time_ns()}"
-
+    prepared = Path(tempfile.mkdtemp(prefix="prepared_", dir=work))
     from pipeline.batch.config import load_config
     from pipeline.batch.run import run_job
 
-    start = time.perf_counter()
-    summary = run_job(load_config(config), out)
-    elapsed = time.perf_counter() - start
+    runs = [("", "1/40")] + ([("rerun_", "1/20")] if args.rerun else [])
+    for prefix, inclination in runs:
+        config = work / f"fleet{prefix}.toml"
+        # The generated files state their instrument: its error is the gauge's.
+        config.write_text(f'job = "fleet"\ninputs = ["{archive}"]\n[rail]\nright = "60E1"\n'
+                          f'inclination = "{inclination}"\n[measurement]\nerror_mm = 0.025\n'
+                          f'[batch]\nprepared_wheels = "{prepared}"\n')
+        out = work / f"out-{time.time_ns()}"
+        start = time.perf_counter()
+        summary = run_job(load_config(config), out)
+        elapsed = time.perf_counter() - start
+        print(summary.line())
+        print(f"{prefix}wall_time_s: {elapsed:.1f}")
+        print(f"{prefix}pairs_per_second: {summary.pairs / elapsed:.0f}")
+        if args.profile:
+            print_stages(summary)
     driver_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     worker_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    print(summary.line())
-    print(f"wall_time_s: {elapsed:.1f}")
-    print(f"pairs_per_second: {summary.pairs / elapsed:.0f}")
     print(f"peak_rss_driver_mb: {driver_mb:.0f}")
     print(f"peak_rss_worker_mb: {worker_mb:.0f}")
-    if args.profile:
-        print_stages(summary)
 
 
 def print_stages(summary):

@@ -484,7 +484,8 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
         tables.add(("profiles", "rail_profiles"), unit.partition,
                    {"unit_checksum": unit.checksum, "run_id": run_id,
                     "track": unit.key[1] or None, "side": side, **stored_points(rail)})
-    geometry = rail_geometry(rail_right)
+    with stage("rail geometry"):
+        geometry = rail_geometry(rail_right)
     rail_right.cache["head_inclination"] = geometry["inclination"]  # fitted once
     used = {"right": rail_right, "left": rail_left}
     names = {side: (r.name or unit.files[0]) for side, r in used.items()}
@@ -493,13 +494,15 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     rail_flags = rail_warnings(used, frames)
     if which != "right+left":
         rail_flags = [f"only the {which} rail measured: used on both sides"] + rail_flags
-    heads = {"right": rail_heads(rail_right), "left": rail_heads(rail_left)}
+    with stage("rail geometry"):
+        heads = {"right": rail_heads(rail_right), "left": rail_heads(rail_left)}
     metas = [m for _, m in profiles]
     measured = min((m["measured_at"] for m in metas if m.get("measured_at")), default=None)
     if not together:
         gauge, inclination = _gauge(config, unit, metas), None
-    wear, wear_flags = _rail_wear(rails, metas,
-                                  _profile(config.design_rail, "rail", "none", None))
+    with stage("rail wear"):
+        wear, wear_flags = _rail_wear(rails, metas,
+                                      _profile(config.design_rail, "rail", "none", None))
     rail_flags += list(gauge.flags) + wear_flags
     keys = {"unit_checksum": unit.checksum, "run_id": run_id}
     pairs = 0

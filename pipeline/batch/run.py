@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
 import dask
+import dask.local
+import dask.multiprocessing
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -230,7 +232,7 @@ class _Workers:
         if self._client is not None:
             return self._compute_cluster(tasks, each, lost)
         if self.scheduler == SYNCHRONOUS:
-            results = list(dask.compute(*tasks, scheduler="sync"))
+            results = list(dask.compute(*tasks, scheduler=dask.local.get_sync))
             for result in results if each is not None else ():
                 each(result)
             return results
@@ -283,7 +285,9 @@ class _Workers:
                 if each is not None:
                     each(result)
 
-        dask.compute(*tasks, scheduler="processes", pool=pool, chunksize=1,
+        # dask's scheduler functions themselves: a scheduler named by a string makes dask
+        # import dask.distributed (1.6 s) to look for a client.
+        dask.compute(*tasks, scheduler=dask.multiprocessing.get, pool=pool, chunksize=1,
                      callbacks=[(None, None, started, done, None)])
 
     def _compute_cluster(self, tasks, each, lost):
