@@ -27,8 +27,9 @@ from .engine.setup import PLACEMENTS, applied_inclination, parse_inclination
 from .errors import InputError, InputWarning, one_line, printable
 from .engine.flags import assess
 from .rules.setup_ranges import setup_problems
-from .app.pair import (assemble, frame_columns, rail_frames, rail_warnings, side_warnings,
-                       track_frames, track_values, wheel_diameters, wheel_from_specs)
+from .app.pair import (assemble, device_error_columns, frame_columns, rail_frames,
+                       rail_warnings, side_warnings, track_frames, track_values,
+                       wheel_diameters, wheel_from_specs)
 from .measurement import load_profile
 from .measurement.two_rails import load_track
 from .measurement.smoothing import DEFAULT_METHOD, SMOOTHERS
@@ -372,7 +373,8 @@ def _pair_row(setup, method, diameters, flagged, wheel_right, wheel_left, rail_r
     """One row of ``pair.parquet`` (``schemas/pair.json``) for one contact model, as
     ``{column: [value]}``: the set-up, each rail's frame columns
     (:func:`pipeline.app.pair.frame_columns`; gauge points null in reference placement), the
-    flags and the EN 15302:2021 parameters."""
+    device error of each profile (:func:`pipeline.app.pair.device_error_columns`), the flags
+    and the EN 15302:2021 parameters."""
     row = {"wheel_right": wheel_right, "wheel_left": wheel_left, "rail_right": rail_right,
            "rail_left": rail_left, "placement": setup.placement, "gauge_mm": setup.gauge_mm,
            "back_to_back_mm": setup.back_to_back_mm, "inclination": setup.inclination,
@@ -387,7 +389,8 @@ def _pair_row(setup, method, diameters, flagged, wheel_right, wheel_left, rail_r
                                               "rolling_radii_coefficient")},
            "diameter_right_mm": diameters["right"][0], "diameter_left_mm": diameters["left"][0],
            "diameter_right_source": diameters["right"][1],
-           "diameter_left_source": diameters["left"][1], **flagged.columns(),
+           "diameter_left_source": diameters["left"][1], **device_error_columns(setup),
+           **flagged.columns(),
            "rail_heads_right": len(flagged.heads["right"]),
            "rail_heads_left": len(flagged.heads["left"]),
            **{f"flangeway_{side}_mm": _finite(flagged.guards[side].flangeway_mm)

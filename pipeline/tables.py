@@ -141,6 +141,7 @@ def to_arrow(table, columns):
     --------
     >>> points = {"unit_checksum": ["9f3a", "9f3a"], "run_id": ["r1", "r1"],
     ...           "track": [None, None], "side": ["right", "right"],
+    ...           "device_error_mm": [0.025, 0.025], "device_error_source": ["header"] * 2,
     ...           "y_mm": [0.0, 0.2], "z_mm": [0.0, 0.0001]}
     >>> to_arrow("rail_profiles", points).column("track").null_count
     2

@@ -18,7 +18,9 @@ import numpy as np
 from ..engine.flags import wheel_wear
 from ..engine.setup import Setup
 from ..errors import InputError
-from ..measurement import load_profile, sections_error_mm
+from ..measurement import load_profile
+from ..measurement.smoothing import configured, device_error
+from ..measurement.smoothing.device import largest
 from ..measurement.inspect import header_disagreements
 from ..measurement.load import read_file_of_kind
 from ..measurement.rails import rail_placement
@@ -53,6 +55,11 @@ class Wheel:
         Sections averaged (1 for one file or a built-in profile).
     section_spread_max_mm : float or None
         Largest spread between the averaged sections, mm.
+    device_error_mm : float or None
+        Bound of the device error its files were smoothed with, mm (a wheel's sections: the
+        largest of theirs; None for a built-in profile).
+    device_error_source : str or None
+        Where it came from (:data:`pipeline.measurement.smoothing.ERROR_SOURCES`).
     """
 
     profile: object
@@ -63,6 +70,8 @@ class Wheel:
     warnings: list = field(default_factory=list)
     sections: int = 1
     section_spread_max_mm: float | None = None
+    device_error_mm: float | None = None
+    device_error_source: str | None = None
 
 
 def wheel_from_specs(specs, smoothing, error_mm=None, min_sections=MIN_SECTIONS):
@@ -97,7 +106,9 @@ def wheel_from_specs(specs, smoothing, error_mm=None, min_sections=MIN_SECTIONS)
     if len(specs) == 1:
         profile = load_profile(specs[0], "wheel", smoothing, error_mm)
         metadata = getattr(profile, "metadata", None)
-        wheel = Wheel(profile, specs[0], warnings=[f"{specs[0]}: {w}" for w in profile.warnings])
+        wheel = Wheel(profile, specs[0], warnings=[f"{specs[0]}: {w}" for w in profile.warnings],
+                      device_error_mm=getattr(profile, "device_error_mm", None),
+                      device_error_source=getattr(profile, "device_error_source", None))
         _with_files(wheel, [(specs[0], metadata or {})])
         return wheel
     read = []
@@ -126,13 +137,17 @@ def wheel_from_sections(read, name, smoothing, error_mm=None, min_sections=MIN_S
     Wheel
     """
     sections = [(points[:, 0], points[:, 1]) for points, _ in read]
-    profile, info = average_sections(sections, name, smoothing,
-                                     sections_error_mm(read, error_mm),
+    errors = ([configured(error_mm)] * len(read) if error_mm is not None
+              else [device_error(m, points) for points, m in read])
+    error = largest(errors)
+    profile, info = average_sections(sections, name, smoothing, error.error_mm,
                                      min_sections=min_sections)
+    profile.device_error_mm, profile.device_error_source = error.error_mm, error.source
     wheel = Wheel(profile, name, sections=info["sections"],
-                  section_spread_max_mm=info["section_spread_max_mm"])
-    wheel.warnings = [f"{m.get('source') or name}: {note}" for _, m in read
-                      for note in reader_notes(m)] + list(info["warnings"])
+                  section_spread_max_mm=info["section_spread_max_mm"],
+                  device_error_mm=error.error_mm, device_error_source=error.source)
+    wheel.warnings = [f"{m.get('source') or name}: {note}" for (_, m), e in zip(read, errors)
+                      for note in reader_notes(m) + list(e.warnings)] + list(info["warnings"])
     dropped = set(info.get("dropped", ()))  # numbers from 1: their headers do not count
     _with_files(wheel, [(m.get("source") or name, m) for number, (_, m) in enumerate(read, 1)
                         if number not in dropped])
@@ -319,6 +334,21 @@ def assemble(wheels, rails, diameters, frames, placement="track", **track):
                  diameters["left"][0], placement=placement,
                  rail_frame_right=frames["right"]["frame"],
                  rail_frame_left=frames["left"]["frame"], **track)
+
+
+def device_error_columns(setup, stems=("wheel", "rail")):
+    """Per profile of a pair: ``device_error_{stem}_{side}_mm``, the bound of the device
+    error it was smoothed with, and ``device_error_source_{stem}_{side}``, where it came
+    from (:data:`pipeline.measurement.smoothing.ERROR_SOURCES`); None for a built-in
+    profile."""
+    out = {}
+    for stem in stems:
+        for side in SIDES:
+            profile = getattr(setup, f"{stem}_{side}")
+            out[f"device_error_{stem}_{side}_mm"] = getattr(profile, "device_error_mm", None)
+            out[f"device_error_source_{stem}_{side}"] = getattr(profile, "device_error_source",
+                                                                None)
+    return out
 
 
 def frame_columns(setup, frames, gauge_points=False):

@@ -25,7 +25,7 @@ from ..engine.setup import Setup
 from ..errors import InputError
 from ..engine.gauge_map import gauge_sweep, worst_gauge
 from ..engine.flags import assess, rail_heads
-from ..measurement import load_profile, measured_profile, sections_error_mm
+from ..measurement import load_profile, measured_profile, sections_error
 from ..io.track_geometry import read_track_geometry
 from ..measurement.rails import rail_geometry
 from ..measurement.track_geometry import CrossSectionGauge, cross_section_gauge
@@ -385,6 +385,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                "sections_left": wheels["left"].sections,
                "section_spread_right_mm": wheels["right"].section_spread_max_mm,
                "section_spread_left_mm": wheels["left"].section_spread_max_mm,
+               **_device_error_columns({side: wheels[side] for side in ("right", "left")}),
                "wheel_id_right": wheel_ids["right"], "wheel_id_left": wheel_ids["left"],
                "flags": "; ".join(base_flags + flags), "source_files": [unit.files],
                "diameter_right_source": diameters["right"][1],
@@ -403,6 +404,8 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                     "rail_measured_inclination": frames[side]["measured_inclination"],
                     "rail_frame": frames[side]["frame"],
                     "rail_inclination_applied": frames[side]["inclination_applied"],
+                    "device_error_mm": wheels[side].device_error_mm,
+                    "device_error_source": wheels[side].device_error_source,
                     **stored_points(wheels[side].profile)})
     return pairs
 
@@ -433,8 +436,7 @@ def _measured_together(unit, config, profiles):
         raise InputError(unit.files[0], f"a two-rail measurement (frame track) and "
                          f"{len(profiles) - 1} other rail profile(s) at one chainage")
     (points, meta), = profiles
-    track = measured_track(points, meta, config.smoothing,
-                           sections_error_mm([(points, meta)], config.error_mm))
+    track = measured_track(points, meta, config.smoothing, config.error_mm)
     stated, flags = meta.get("track_gauge_mm"), ()
     if stated is not None and abs(stated - track.gauge_mm) > 0.5:  # UIC 519 s. 3: 0.5 mm
         flags = (f"the file states gauge {stated:g} mm, the rails measure "
@@ -460,10 +462,12 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     if together:
         rails, frames, gauge, inclination = _measured_together(unit, config, profiles)
     for points, meta in profiles if not together else ():
+        error = sections_error([(points, meta)], config.error_mm)
         rails[meta.get("side") or "unknown"] = measured_profile(
             points[:, 0], points[:, 1], "rail", meta.get("source", ""), config.smoothing,
-            sections_error_mm([(points, meta)], config.error_mm),
-            notes=[f"{meta.get('source', '')}: {n}" for n in reader_notes(meta)])
+            error.error_mm,
+            notes=[f"{meta.get('source', '')}: {n}" for n in reader_notes(meta)],
+            error_source=error.source)
     if "right" in rails and "left" in rails:
         rail_right, rail_left, which = rails["right"], rails["left"], "right+left"
     elif len(rails) == 1:
@@ -475,7 +479,10 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     for side, rail in rails.items():  # the rails as used, for the report's pair figures
         tables.add(("profiles", "rail_profiles"), unit.partition,
                    {"unit_checksum": unit.checksum, "run_id": run_id,
-                    "track": unit.key[1] or None, "side": side, **stored_points(rail)})
+                    "track": unit.key[1] or None, "side": side,
+                    "device_error_mm": getattr(rail, "device_error_mm", None),
+                    "device_error_source": getattr(rail, "device_error_source", None),
+                    **stored_points(rail)})
     geometry = rail_geometry(rail_right)
     rail_right.cache["head_inclination"] = geometry["inclination"]  # fitted once
     used = {"right": rail_right, "left": rail_left}
@@ -517,13 +524,27 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
                    "flags": "; ".join(flags), "source_files": [unit.files],
                    "rail_heads_right": len(heads["right"]),
                    "rail_heads_left": len(heads["left"]),
-                   "flangeway_mm": _flangeway(flagged.guards)}
+                   "flangeway_mm": _flangeway(flagged.guards),
+                   **_device_error_columns(used)}
             tables.add(("summary", "summary_survey"), unit.partition, row)
             _curve_rows(tables, unit.partition,
                         {**keys, "load_case": load_case.name, "reference": spec.name},
                         table, curve, flagged.curve_columns)
             pairs += 1
     return pairs
+
+
+def _device_error_columns(measured):
+    """``device_error_{side}_mm`` and ``device_error_source_{side}`` of a summary row: the
+    bound of the device error each side's measured profile (``measured``: side -> a
+    :class:`~pipeline.app.pair.Wheel` or a rail profile) was smoothed with, and where it came
+    from (header, estimated, config, default)."""
+    out = {}
+    for side in ("right", "left"):
+        out[f"device_error_{side}_mm"] = getattr(measured[side], "device_error_mm", None)
+        out[f"device_error_source_{side}"] = getattr(measured[side], "device_error_source",
+                                                     None)
+    return out
 
 
 def _flangeway(guards):

@@ -27,7 +27,7 @@ import pyarrow as pa
 from ..errors import InputError
 from ..io import READERS
 from ..io import read_profiles as read_all_profiles
-from ..measurement.smoothing import device_error_mm
+from ..measurement.smoothing import device_error
 from .resources import LimitExceeded, failure_reason, limited
 
 #: Metadata keys kept for grouping and for the output tables.
@@ -35,7 +35,7 @@ KEYS = ("kind", "side", "fleet", "vehicle", "axle", "wheel_id", "section_index",
         "measured_at", "mileage_km", "diameter_taperline_mm", "line", "track", "chainage_m",
         "section", "rail", "flange_height_mm", "flange_thickness_mm", "qr_mm", "warnings",
         "device_error_mm", "track_gauge_mm", "header_w1_mm", "header_w2_mm", "header_w3_mm",
-        "frame")
+        "frame", "device_error_source")
 
 #: Keys held as numbers; the others are text.
 FLOAT_KEYS = ("mileage_km", "diameter_taperline_mm", "chainage_m", "flange_height_mm",
@@ -208,14 +208,25 @@ def index_file(path, limits=(None, None)):
         return "", [], f"cannot be read ({err.strerror})"
     try:
         with limited(*limits):
-            # The file's own device error is decided here, where its format and instrument
-            # serial are known; the unit's computation sees only KEYS.
-            profiles = [(_points(points), {k: _typed_key(k, metadata.get(k)) for k in KEYS}
-                         | {"device_error_mm": device_error_mm(metadata, points)})
+            # The file's own device error is decided here, where its header and points are
+            # at hand; the unit's computation sees only KEYS.
+            profiles = [(_points(points), _index_keys(metadata, points))
                         for points, metadata in read_profiles(path)]
         return checksum, profiles, None
     except (Exception, LimitExceeded) as err:  # noqa: BLE001 - quarantine, whatever it is
         return checksum, [], failure_reason(err, *limits)
+
+
+def _index_keys(metadata, points):
+    """The typed :data:`KEYS` of one profile, with its device error and its source decided
+    (:func:`~pipeline.measurement.smoothing.device_error`) and a line in ``warnings`` where
+    its points scatter by well more than its header states."""
+    error = device_error(metadata, points)
+    warnings = metadata.get("warnings") or []
+    warnings = [warnings] if isinstance(warnings, str) else list(warnings)
+    keys = {k: _typed_key(k, metadata.get(k)) for k in KEYS}
+    return keys | {"device_error_mm": error.error_mm, "device_error_source": error.source,
+                   "warnings": _typed_key("warnings", warnings + list(error.warnings) or None)}
 
 
 #: Shards of the records: a profile's shard follows from the keys its unit is grouped by

@@ -10,11 +10,13 @@ from ..errors import InputError
 from ..profiles import BUILTIN_KINDS, PointsProfile, builtin_name, builtin_profile
 from ..profiles.plausibility import check_extent, clean_points, thin_points
 from .rails import running_head
-from .smoothing import DEFAULT_ERROR_MM, DEFAULT_METHOD, device_error_mm, prepare_material
+from .smoothing import (DEFAULT_ERROR_MM, DEFAULT_METHOD, configured, device_error,
+                        prepare_material)
+from .smoothing.device import largest
 
 
 def measured_profile(y_mm, z_mm, kind, name, smoothing=DEFAULT_METHOD, error_mm=DEFAULT_ERROR_MM,
-                     notes=None):
+                     notes=None, error_source=None):
     """A profile from measured points: smoothed, resampled, and for wheels re-zeroed.
 
     Parameters
@@ -31,10 +33,14 @@ def measured_profile(y_mm, z_mm, kind, name, smoothing=DEFAULT_METHOD, error_mm=
     notes : list, optional
         Receives a warning line for outlier points removed
         (:func:`pipeline.profiles.plausibility.clean_points`).
+    error_source : str, optional
+        Where ``error_mm`` came from (:data:`~pipeline.measurement.smoothing.ERROR_SOURCES`).
 
     Returns
     -------
     PointsProfile
+        With ``device_error_mm`` (``error_mm``) and ``device_error_source``
+        (``error_source``).
         A wheel is shifted in z so that z = 0 at y = 0, where its measured (taperline)
         diameter applies. Its ``warnings`` list loops of points out of order that were cut
         out of the material (:mod:`pipeline.profiles.envelope`). A rail traced with a guard
@@ -73,6 +79,7 @@ def measured_profile(y_mm, z_mm, kind, name, smoothing=DEFAULT_METHOD, error_mm=
     except ValueError as err:
         raise InputError(name, str(err).split(": ", 1)[-1]) from None
     profile.warnings = list(notes) + envelope.warnings + profile.warnings
+    profile.device_error_mm, profile.device_error_source = float(error_mm), error_source
     if kind == "rail":  # the gauge point is measured on the material, lips included
         profile.material_y_mm = envelope.material_y_mm
         profile.material_z_mm = envelope.material_z_mm
@@ -95,7 +102,10 @@ def load_profile(spec, kind, smoothing=DEFAULT_METHOD, error_mm=None):
         What the caller expects; a file holding the other kind is refused.
     smoothing, error_mm
         As for :func:`measured_profile`; built-in profiles are never smoothed. ``error_mm``
-        None: the file's own (:func:`~pipeline.measurement.smoothing.device_error_mm`).
+        None: the file's own (:func:`~pipeline.measurement.smoothing.device_error`: stated
+        by its header, else estimated from its points; a line in the profile's
+        ``warnings`` where the points scatter by well more than the header states), else
+        source ``config``.
 
     Raises
     ------
@@ -118,19 +128,20 @@ def load_profile(spec, kind, smoothing=DEFAULT_METHOD, error_mm=None):
         raise InputError(spec, "holds both rails of a cross-section in track coordinates "
                          "(frame track): give it alone as the rail of conicity pair, or to a "
                          "survey, which measure its gauge and cant")
-    if error_mm is None:
-        error_mm = device_error_mm(metadata, points)
-    notes = list(metadata.get("warnings", []))
-    profile = measured_profile(points[:, 0], points[:, 1], kind, spec, smoothing, error_mm,
-                               notes)
+    error = configured(error_mm) if error_mm is not None else device_error(metadata, points)
+    notes = list(metadata.get("warnings", [])) + list(error.warnings)
+    profile = measured_profile(points[:, 0], points[:, 1], kind, spec, smoothing,
+                               error.error_mm, notes, error.source)
     profile.metadata = metadata  # what the file says of the profile (a rail's frame ...)
     return profile
 
 
-def sections_error_mm(sections, error_mm=None):
-    """Device error to smooth the average of a wheel's sections with, mm: ``error_mm`` where
-    given, else the largest of the sections' own (:func:`~pipeline.measurement.smoothing.
-    device_error_mm`), so one gauge section among design exports is not taken as exact.
+def sections_error(sections, error_mm=None):
+    """The device error to smooth the average of a wheel's sections with
+    (:class:`~pipeline.measurement.smoothing.DeviceError`): ``error_mm`` where given (source
+    ``config``), else the largest of the sections' own (:func:`~pipeline.measurement.
+    smoothing.device_error`), so one gauge section among design exports is not taken as
+    exact; its ``warnings`` those of every section.
 
     Parameters
     ----------
@@ -140,9 +151,13 @@ def sections_error_mm(sections, error_mm=None):
         The error stated by the user or the run's configuration, mm.
     """
     if error_mm is not None:
-        return float(error_mm)
-    return max((device_error_mm(metadata, points) for points, metadata in sections),
-               default=DEFAULT_ERROR_MM)
+        return configured(error_mm)
+    return largest(device_error(metadata, points) for points, metadata in sections)
+
+
+def sections_error_mm(sections, error_mm=None):
+    """The bound of :func:`sections_error`, mm."""
+    return sections_error(sections, error_mm).error_mm
 
 
 def read_file_of_kind(path, kind):

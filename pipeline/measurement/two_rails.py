@@ -43,7 +43,7 @@ from ..errors import InputError
 from ..profiles import builtin_name
 from ..profiles.rail_geometry import gauge_point, head_inclination
 from .load import measured_profile, read_file_of_kind
-from .smoothing import DEFAULT_METHOD, device_error_mm
+from .smoothing import DEFAULT_METHOD, configured, device_error
 
 #: The ``frame`` metadata value of a two-rail measurement (both rails in track coordinates).
 TRACK_FRAME = "track"
@@ -209,8 +209,8 @@ def measured_track(points, metadata, smoothing=DEFAULT_METHOD, error_mm=None):
     smoothing : str
         Method of :mod:`pipeline.measurement.smoothing` for each rail.
     error_mm : float, optional
-        Bound of the device's error, mm; None: the file's own
-        (:func:`~pipeline.measurement.smoothing.device_error_mm`).
+        Bound of the device's error, mm (source ``config``); None: the file's own
+        (:func:`~pipeline.measurement.smoothing.device_error`), for both rails.
 
     Returns
     -------
@@ -223,15 +223,16 @@ def measured_track(points, metadata, smoothing=DEFAULT_METHOD, error_mm=None):
         (:func:`~pipeline.measurement.load.measured_profile`).
     """
     source = str(metadata.get("source") or "")
-    if error_mm is None:
-        error_mm = device_error_mm(metadata, np.asarray(points, dtype=float))
+    error = (configured(error_mm) if error_mm is not None
+             else device_error(metadata, np.asarray(points, dtype=float)))
     pair = split_two_rails(points, source)
-    notes = list(metadata.get("warnings") or [])
+    notes = list(metadata.get("warnings") or []) + list(error.warnings)
     rails = {}
     for side, side_points in (("right", pair.right_mm), ("left", pair.left_mm)):
         rails[side] = measured_profile(side_points[:, 0], side_points[:, 1], "rail",
-                                       f"{source} ({side} rail)", smoothing, error_mm,
-                                       notes=list(notes) if side == "right" else [])
+                                       f"{source} ({side} rail)", smoothing, error.error_mm,
+                                       notes=list(notes) if side == "right" else [],
+                                       error_source=error.source)
         rails[side].metadata = {**metadata, "side": side, "rail_frame": "track"}
     gauge = (gauge_point(rails["right"])[0] + pair.shift_right_mm
              + gauge_point(rails["left"])[0] + pair.shift_left_mm)

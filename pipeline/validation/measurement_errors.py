@@ -564,6 +564,58 @@ def written_design_points(name, spacing_mm, folder, decimals=None):
     return points, metadata, path
 
 
+def written_wheel_runs(spacing_mm, folder, serial=None, level_mm=DEFAULT_ERROR_MM, runs=1,
+                       case_ids=None, base_seed=BASE_SEED):
+    """Appendix G runs whose noisy wheels are written as MiniProf files and read back as a
+    real file is (:func:`~pipeline.measurement.load.load_profile`: the device error the
+    file's header states, or the one its points show).
+
+    Each case's two wheels are measured as :func:`run_once` measures them with random
+    errors of +/-``level_mm`` in y and z (model ``random-yz-wheel``, the same seeds), written
+    with the instrument serial ``serial`` (None: no serial, as a converter that drops header
+    keys leaves a gauge's file) by the project's MiniProf writer; the rails are exact.
+
+    Returns
+    -------
+    list of RunResult
+        In case and run order; ``inside`` gives the points inside the widened band.
+    """
+    from ..io.writers import write_miniprof_wheel
+    from ..measurement.load import load_profile
+
+    model = ErrorModel("random", "yz", "wheel")
+    metadata = {"instrument_serial": str(serial)} if serial else None
+    out = []
+    for case in cases():
+        if case_ids is not None and case["id"] not in case_ids:
+            continue
+        tolerance = _tolerance(case["id"])
+        yhat = tolerance["yhat_mm"].to_numpy()
+        in_range = (yhat >= PASS_YHAT_MM[0] - 1e-9) & (yhat <= PASS_YHAT_MM[1] + 1e-9)
+        for run in range(runs):
+            seed = run_seed(case["id"], model, level_mm, spacing_mm, run, base_seed)
+            streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+            wheels = []
+            for side, rng in zip(("right", "left"), streams):
+                name = _WHEELS[case[f"{side}_wheel_profile"]]
+                y, z = sample_along_arc(builtin_profile(name), spacing_mm,
+                                        rng.uniform(0.0, spacing_mm))
+                y, z = apply_errors(y, z, "random", "yz", level_mm, rng)
+                path = Path(folder) / f"case{case['id']}_run{run}_{side}.whl"
+                write_miniprof_wheel(path, np.column_stack((y, z)), metadata)
+                wheels.append(load_profile(str(path), "wheel"))
+            rail = _exact_measurement(RAIL, "rail", spacing_mm, DEFAULT_METHOD, DEFAULT_ERROR_MM)
+            setup = Setup(*wheels, rail, rail, diameter_right_mm=case["right_wheel_diameter_mm"],
+                          diameter_left_mm=case["left_wheel_diameter_mm"],
+                          placement="reference")
+            result = RunResult(case["id"], model.name, level_mm, spacing_mm, run, seed,
+                               in_range=in_range)
+            result.result = CaseResult(case, yhat, analyse(setup).curve.at(yhat), tolerance,
+                                       float("nan"))
+            out.append(result)
+    return out
+
+
 # ----------------------------------------------------------------------------------------
 # What the points can tell: a lower bound for any smoother.
 

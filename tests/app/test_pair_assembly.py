@@ -96,7 +96,15 @@ def test_one_measured_wheelset_gives_the_same_numbers_in_pair_map_and_fleet(tmp_
     _assert_same(delta_r, fleet_delta_r)
     _assert_same(conicity, fleet_conicity)
     fleet = pd.read_parquet(tmp_path / "fleet" / "summary")
+    profiles = pd.read_parquet(tmp_path / "fleet" / "profiles")
     for side in ("right", "left"):
+        # the sample sections name their gauge (MPSerNo): its +/-0.025 mm, from the header
+        assert row[f"device_error_wheel_{side}_mm"][0] == fleet[f"device_error_{side}_mm"][0] \
+            == 0.025
+        assert row[f"device_error_source_wheel_{side}"][0] == "header"
+        assert fleet[f"device_error_source_{side}"][0] == "header"
+        assert set(profiles.loc[profiles["side"] == side, "device_error_source"]) == {"header"}
+        assert pd.isna(row[f"device_error_rail_{side}_mm"][0])  # built-in 60E1
         assert fleet[f"diameter_{side}_mm"][0] == row[f"diameter_{side}_mm"][0]
         assert fleet[f"diameter_{side}_source"][0] == "header"
         assert fleet[f"inclination_applied_{side}"][0] == row[f"inclination_applied_{side}"][0]
@@ -123,6 +131,35 @@ def test_one_cross_section_gives_the_same_numbers_in_pair_and_survey(tmp_path):
     survey_delta_r, survey_conicity = _batch_tables(tmp_path / "survey", "measured")
     _assert_same(delta_r, survey_delta_r)
     _assert_same(conicity, survey_conicity)
+    survey = pd.read_parquet(tmp_path / "survey" / "summary")
+    profiles = pd.read_parquet(tmp_path / "survey" / "profiles")
+    _, _, row = _pair(tmp_path / "pair2", [right], [left], rails[0], "--rail-left", rails[1],
+                      "--diameter-right", 917.5, "--diameter-left", 917.5)
+    for side in ("right", "left"):
+        assert survey[f"device_error_{side}_mm"][0] == row[f"device_error_rail_{side}_mm"][0]
+        assert survey[f"device_error_source_{side}"][0] \
+            == row[f"device_error_source_rail_{side}"][0]
+        assert set(profiles.loc[profiles["side"] == side, "device_error_mm"]) \
+            == {survey[f"device_error_{side}_mm"][0]}
+
+
+def test_a_gauge_file_that_lost_its_serial_is_smoothed_as_a_gauge_s(tmp_path):
+    # The sample sections (+/-0.02 mm gauge scatter) with MPSerNo=0, as a converter leaves
+    # them: estimated from the points, near the gauge's bound, alike in pair and fleet.
+    files = [_with_header(tmp_path / "no_serial", f, "MPSerNo", "0")
+             for f in SECTIONS["right"] + SECTIONS["left"]]
+    _, conicity, row = _pair(tmp_path / "pair", files[:4], files[4:], "60E1")
+    _, stated, _ = _pair(tmp_path / "stated", SECTIONS["right"], SECTIONS["left"], "60E1")
+    for side in ("right", "left"):
+        assert row[f"device_error_source_wheel_{side}"][0] == "estimated"
+        assert 0.01 < row[f"device_error_wheel_{side}_mm"][0] < 0.04
+    assert np.nanmax(np.abs(conicity["tan_gamma_e"] - stated["tan_gamma_e"])) < 0.01
+    config = _fleet_config(tmp_path, files)
+    run_job(config, tmp_path / "fleet", scheduler=SYNCHRONOUS)
+    fleet = pd.read_parquet(tmp_path / "fleet" / "summary")
+    for side in ("right", "left"):
+        assert fleet[f"device_error_source_{side}"][0] == "estimated"
+        assert fleet[f"device_error_{side}_mm"][0] == row[f"device_error_wheel_{side}_mm"][0]
 
 
 def _with_header(folder, source, key, value):

@@ -198,8 +198,9 @@ def test_coarse_grid_never_makes_the_interval_fit_singular(seed):
 from pathlib import Path  # noqa: E402
 
 from pipeline.io import read_profile  # noqa: E402
-from pipeline.measurement.smoothing import (DEFAULT_ERROR_MM, device_error_mm,  # noqa: E402
-                                            point_scatter, written_resolution_mm)
+from pipeline.measurement.smoothing import (DEFAULT_ERROR_MM, device_error,  # noqa: E402
+                                            device_error_mm, point_scatter,
+                                            written_resolution_mm)
 from pipeline.validation.measurement_errors import (smoothing_change,  # noqa: E402
                                                     written_design_points)
 
@@ -236,15 +237,21 @@ def test_design_files_are_left_alone(name, inclination):
     assert change["tan_gamma_e"] == pytest.approx(expected, abs=0.001)
 
 
-def test_device_error_follows_the_file_format():
-    cases = {"right-wheel-v1-pre-dry.whl": DEFAULT_ERROR_MM,  # a MiniProf gauge
-             "avg_wheel.whl": DEFAULT_ERROR_MM,               # old layout, gauge no. 148
-             "MBench_S1002_v3.prw": 0.0,                      # SIMPACK design: 9 digits
-             "MBench_UIC60_v3.ban": 0.0,                      # MiniProf export, no gauge
-             "avg_HR.BAN": 0.005}                             # an average, 2 decimals
-    for name, expected in cases.items():
+def test_device_error_follows_the_header_else_the_points():
+    # (error, source): a serial states a gauge; without one the points tell: the design
+    # exports show their rounding only, the 2-decimal average scatters by more than that.
+    cases = {"right-wheel-v1-pre-dry.whl": (DEFAULT_ERROR_MM, "header"),  # MPSerNo=1197
+             "avg_wheel.whl": (DEFAULT_ERROR_MM, "header"),               # old layout, no. 148
+             "MBench_S1002_v3.prw": (0.0, "estimated"),                   # SIMPACK: 9 digits
+             "MBench_UIC60_v3.ban": (0.0, "estimated"),                   # MPSerNo=0, 8 digits
+             "rail_left_iter288.ban": (0.0, "estimated"),                 # simulation: 0.3 um
+             "avg_HR.BAN": (0.0071, "estimated")}                         # 2 decimals: 4 um
+    for name, (expected, source) in cases.items():
         points, metadata = read_profile(DATA / name)
-        assert device_error_mm(metadata, points) == pytest.approx(expected, abs=1e-9), name
+        error = device_error(metadata, points)
+        assert error.error_mm == pytest.approx(expected, abs=1e-4), name
+        assert error.source == source, name
+        assert error.warnings == (), name
         assert device_error_mm(dict(metadata, device_error_mm=0.01), points) == 0.01
     assert written_resolution_mm([[0.0, 0.0], [0.1234, 1.5], [0.2, 1.52]]) == pytest.approx(1e-4)
 
@@ -271,7 +278,7 @@ def test_scatter_is_read_from_the_points():
 
 @pytest.mark.parametrize("name, outliers", [("right-wheel-v1-pre-dry.whl", 0),
                                             ("whl_left_iter288.whl", 0),
-                                            ("avg_HR.BAN", 3)])
+                                            ("avg_HR.BAN", 0)])
 def test_measured_profile_stays_within_the_device_error_but_at_reported_outliers(name, outliers):
     points, metadata = read_profile(DATA / name)
     y, z = points[:, 0], points[:, 1]

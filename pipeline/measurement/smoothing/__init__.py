@@ -12,7 +12,9 @@ How much to smooth
 ------------------
 The smoothing is told the bound ``error_mm`` of the device's error (uniform in
 +/-error_mm, standard deviation ``error_mm / sqrt(3)``; a digitising grid of resolution g
-is ``g / 2``), by default the one the file's format implies (:func:`.noise.device_error_mm`).
+is ``g / 2``), by default the file's own (:func:`.device.device_error`): the one its header
+states (an error, or an instrument serial: a profile gauge), else the one its points show
+(a design export its rounding, a gauge its scatter).
 It works with the smaller of that and :data:`.noise.SCATTER_FACTOR` times the scatter the
 points themselves show (:func:`.noise.point_scatter`): a gauge's stated accuracy bounds its
 systematic errors too, which no smoothing removes, and an export that is smooth already has
@@ -77,7 +79,8 @@ in :data:`.prepare.SMOOTHERS`.
 Modules, in the order data flows
 --------------------------------
 - :mod:`.curve`: chord length along the points, and their spacing;
-- :mod:`.noise`: the device error told, the scatter the points show, normal residuals;
+- :mod:`.device`: the device error told and where it came from (header, estimated, config);
+- :mod:`.noise`: the scatter the points show, the written resolution, normal residuals;
 - :mod:`.whittaker`: the third-difference Whittaker smoother, its cuts and joins;
 - :mod:`.breaks`: junctions (kinks, curvature jumps) found and placed;
 - :mod:`.grid`: a digitising grid detected, and the fit of snapped points as intervals;
@@ -98,12 +101,15 @@ from .adaptive import smooth_adaptive, smooth_arcs
 from .arcs import arc_spline
 from .curve import curve_parameter, point_spacing
 from .grid import detect_grid
-from .noise import DEFAULT_ERROR_MM, device_error_mm, point_scatter, written_resolution_mm
+from .device import (ERROR_SOURCES, DeviceError, configured, device_error, device_error_mm,
+                     estimated_error_mm)
+from .noise import DEFAULT_ERROR_MM, point_scatter, written_resolution_mm
 from .prepare import (DEFAULT_METHOD, RESAMPLE_STEP_MM, SMOOTHERS, prepare_material,
                       prepare_points, smooth_none)
 from .spline import smooth_spline
 
-__all__ = ["DEFAULT_ERROR_MM", "DEFAULT_METHOD", "RESAMPLE_STEP_MM", "SMOOTHERS", "arc_spline",
-           "curve_parameter", "detect_grid", "device_error_mm", "point_scatter",
+__all__ = ["DEFAULT_ERROR_MM", "DEFAULT_METHOD", "ERROR_SOURCES", "RESAMPLE_STEP_MM", "SMOOTHERS",
+           "DeviceError", "arc_spline", "configured", "curve_parameter", "detect_grid",
+           "device_error", "device_error_mm", "estimated_error_mm", "point_scatter",
            "point_spacing", "prepare_material", "prepare_points", "smooth_adaptive",
            "smooth_arcs", "smooth_none", "smooth_spline", "written_resolution_mm"]

@@ -1,7 +1,7 @@
 """The device error the smoothing is told, and the scatter the points show.
 
-A file's format, or the file itself, bounds the error of the device that measured it
-(:func:`device_error_mm`; an exact export: half the resolution of its written decimals,
+The file, or its points, bound the error of the device that measured them
+(:mod:`.device`; an exact export: half the resolution of its written decimals,
 :func:`written_resolution_mm`). The points' fourth differences normal to the curve estimate
 the random scatter they carry (:func:`point_scatter`); the smoothing works with the smaller of
 the two (:data:`SCATTER_FACTOR`). Each point's distance from the smoothed curve normal to it,
@@ -16,12 +16,6 @@ from ...rules.forecast_model import _median
 
 #: Default random error of a profile gauge (MiniProf class: +/-0.025 mm), mm.
 DEFAULT_ERROR_MM = 0.025
-#: Bound of the device error told to the smoothing by default, per file format (the
-#: readers' ``metadata["format"]``), mm. None: the file is a design or simulation export,
-#: exact but for its digitising, so half the resolution of its written decimals
-#: (:func:`written_resolution_mm`). See :func:`device_error_mm`.
-DEVICE_ERROR_MM = {"miniprof": DEFAULT_ERROR_MM, "miniprof-legacy": DEFAULT_ERROR_MM,
-                   "simpack": None, "csv": DEFAULT_ERROR_MM, "parquet": DEFAULT_ERROR_MM}
 #: Smallest standard deviation the smoothing works with, mm (keeps error 0 well defined).
 SIGMA_FLOOR_MM = 2e-4
 #: The smoothing works with the smaller of the error told and this multiple of the scatter
@@ -57,36 +51,6 @@ def written_resolution_mm(points, max_decimals=9):
         if np.all(np.abs(d / q - np.round(d / q)) < 1e-3):
             return q
     return 0.0
-
-
-def device_error_mm(metadata, points):
-    """Bound of the device error the smoothing is told for a file's points, mm.
-
-    In order: ``metadata["device_error_mm"]`` where the file states it; for a file that
-    is no instrument measurement (SIMPACK design profiles, MiniProf files without an
-    instrument serial number: design exports, averages, simulations) half the resolution
-    of its written decimals, the only error it carries; else the default of its format
-    (:data:`DEVICE_ERROR_MM`: a profile gauge, :data:`DEFAULT_ERROR_MM`). The smoothing
-    uses at most the scatter the points show (:func:`point_scatter`), so a bound that is
-    too large for a smooth export does not bend it.
-
-    Parameters
-    ----------
-    metadata : dict
-        As the readers return it (``format``, ``instrument_serial``, ...).
-    points : array_like, shape (N, 2)
-        The points as read, mm.
-    """
-    stated = metadata.get("device_error_mm")
-    if stated is not None:
-        return float(stated)
-    fmt = metadata.get("format")
-    default = DEVICE_ERROR_MM.get(fmt, DEFAULT_ERROR_MM)
-    no_instrument = (fmt in ("miniprof", "miniprof-legacy")
-                     and str(metadata.get("instrument_serial") or "0").strip() in ("", "0"))
-    if default is None or no_instrument:
-        return 0.5 * written_resolution_mm(points)
-    return default
 
 
 def point_scatter(data, normal, grid=(0.0, 0.0), stated_mm=np.inf):
