@@ -249,6 +249,8 @@ def write_parquet(path, arrow_table, use_dictionary=True):
     >>> import tempfile, pyarrow.parquet as pq
     >>> table = to_arrow("rail_profiles", {"unit_checksum": ["9f3a"], "run_id": ["r1"],
     ...                                    "track": ["1"], "side": ["left"],
+    ...                                    "device_error_mm": [0.025],
+    ...                                    "device_error_source": ["header"],
     ...                                    "y_mm": [0.0], "z_mm": [0.0]})
     >>> with tempfile.TemporaryDirectory() as folder:
     ...     path = write_parquet(f"{folder}/points.parquet", table)
