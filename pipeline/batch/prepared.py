@@ -96,6 +96,8 @@ def _save(path, wheel):
               "header_diameters_mm": wheel.header_diameters_mm, "side": wheel.side,
               "wear": wheel.wear, "warnings": wheel.warnings, "sections": wheel.sections,
               "section_spread_max_mm": wheel.section_spread_max_mm,
+              "device_error_mm": wheel.device_error_mm,
+              "device_error_source": wheel.device_error_source,
               "points": int(wheel.profile.material_y_mm.size)}
     text = json.dumps(header).encode()
     points = np.vstack(wheel.profile.material())  # as given: a grid, y increasing
@@ -123,11 +125,15 @@ def _load(path):
     except (OSError, ValueError, KeyError, TypeError):
         return None
     profile = PointsProfile(header["profile_name"], "wheel", points[0].copy(), points[1].copy())
+    profile.device_error_mm = header["device_error_mm"]
+    profile.device_error_source = header["device_error_source"]
     return Wheel(profile, header["name"],
                  header_diameters_mm=[tuple(d) for d in header["header_diameters_mm"]],
                  side=header["side"], wear=header["wear"], warnings=header["warnings"],
                  sections=header["sections"],
-                 section_spread_max_mm=header["section_spread_max_mm"])
+                 section_spread_max_mm=header["section_spread_max_mm"],
+                 device_error_mm=header["device_error_mm"],
+                 device_error_source=header["device_error_source"])
 
 
 def prune(folder, max_mb):
