@@ -174,7 +174,78 @@ def _arrow_array(values, arrow_type):
     elif pa.types.is_floating(arrow_type):
         values = np.asarray(values, dtype=float)
         mask = ~np.isfinite(values)
+    array = _from_buffers(values, arrow_type, mask)
+    if array is not None:
+        return array
     return pa.array(values, type=arrow_type, mask=mask, from_pandas=True)
+
+
+#: numpy dtype of the Arrow types :func:`_from_buffers` builds (strings aside).
+_NUMPY_TYPES = {pa.float64(): np.float64, pa.float32(): np.float32, pa.int64(): np.int64,
+                pa.int32(): np.int32, pa.bool_(): np.bool_}
+
+
+def _from_buffers(values, arrow_type, mask):
+    """``values`` as an Arrow array of a number, flag or text type built from its buffers,
+    None for anything else (or values that need ``pyarrow.array``'s checks and errors).
+
+    The same array as ``pyarrow.array(values, type=arrow_type, mask=mask,
+    from_pandas=True)``, without that function's first call importing pandas (a second of
+    ``conicity pair``'s start). ``mask`` marks nulls of a float column; ``None`` is a null
+    in the others."""
+    if arrow_type == pa.string():
+        return _strings(values)
+    dtype = _NUMPY_TYPES.get(arrow_type)
+    if dtype is None:
+        return None
+    values = np.asarray(values)
+    kind = {np.float64: "f", np.float32: "f", np.int64: "iu", np.int32: "iu", np.bool_: "b"}[dtype]
+    if values.size == 0:  # np.asarray([]) is float
+        values = values.astype(dtype)
+    elif values.dtype == object and values.ndim == 1:  # nulls given as None
+        mask = np.fromiter((v is None for v in values), bool, values.size)
+        given = [v.item() if isinstance(v, np.generic) else v for v in values[~mask]]
+        if not all(type(v) is (bool if kind == "b" else int) for v in given):
+            return None  # objects of some other kind: pyarrow.array knows them
+        values = np.zeros(values.size, dtype=dtype)
+        values[~mask] = given
+    if values.ndim != 1 or values.dtype.kind not in kind:
+        return None
+    if kind == "iu" and values.size and (values.min() < np.iinfo(dtype).min
+                                         or values.max() > np.iinfo(dtype).max):
+        return None  # pyarrow.array's out-of-bounds error
+    if dtype is np.bool_:
+        data = np.packbits(values.astype(bool), bitorder="little")
+    else:
+        data = np.ascontiguousarray(values, dtype=dtype)
+    return pa.Array.from_buffers(arrow_type, values.size, [_validity(mask), pa.py_buffer(data)],
+                                 null_count=0 if mask is None else int(mask.sum()))
+
+
+def _validity(mask):
+    """Arrow's validity bitmap of the nulls ``mask`` (None: no nulls)."""
+    if mask is None or not mask.any():
+        return None
+    return pa.py_buffer(np.packbits(~np.asarray(mask, dtype=bool), bitorder="little"))
+
+
+def _strings(values):
+    """A string array of ``values`` (text, None a null), None if any value is not text."""
+    values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    if not all(type(v) is str or v is None for v in values):
+        return None
+    mask = np.fromiter((v is None for v in values), bool, len(values))
+    try:
+        encoded = [b"" if v is None else v.encode("utf-8") for v in values]
+    except UnicodeEncodeError:  # a lone surrogate: pyarrow.array's error
+        return None
+    offsets = np.zeros(len(encoded) + 1, dtype=np.int64)
+    np.cumsum(np.fromiter(map(len, encoded), np.int64, len(encoded)), out=offsets[1:])
+    if offsets[-1] > np.iinfo(np.int32).max:
+        return None  # more than 2 GiB of text: pyarrow.array chunks it
+    return pa.Array.from_buffers(pa.string(), len(encoded), [
+        _validity(mask), pa.py_buffer(offsets.astype(np.int32)), pa.py_buffer(b"".join(encoded))],
+        null_count=int(mask.sum()))
 
 
 def _timestamps(values):
