@@ -16,11 +16,23 @@ without the GIL. A loop may add only ``inline`` (numba inlines it into its calle
 numba's cache does not notice a change of these options (it keys a cached loop by its
 bytecode and its file's time stamp): after one, delete the cached loops (``*.nbi``,
 ``*.nbc`` in ``pipeline/engine/kernels/__pycache__``) or touch the kernel files.
+
+A process that has to compile a loop (none cached, or the cache is stale) says so once, on
+stderr (:data:`COMPILING`), when numba starts the first compilation: numba reports that
+only for a loop it does not find in its cache, so a run with a warm cache says nothing.
 """
 
 from __future__ import annotations
 
+import sys
+
 from numba import njit
+from numba.core import event
+
+#: The line a process prints on stderr when it starts compiling the loops, once.
+COMPILING = ("conicity: compiling the pipeline's loops with numba (the first run after an "
+             "install or an update: about 20 s, 40 s with wheelset roll; later runs load "
+             "them from numba's cache) ...")
 
 #: The options of every compiled loop (with ``cache=True`` where a cache can be kept).
 OPTIONS = {"error_model": "numpy", "nogil": True}
@@ -47,3 +59,30 @@ def kernel(*, inline="never", fastmath=False):
             return njit(**options)(function)
 
     return decorate
+
+
+#: The loops announced: those of the pipeline's modules (not numba's own or other packages').
+_PACKAGE = __name__.split(".")[0] + "."
+
+
+class _FirstCompilation(event.Listener):
+    """Prints :data:`COMPILING` when numba starts compiling one of the pipeline's loops for
+    the first time in this process (numba's ``"numba:compile"`` event comes only where the
+    cache has no loop to load)."""
+
+    def __init__(self):
+        self.said = False
+
+    def on_start(self, ev):
+        if self.said:
+            return
+        function = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
+        if getattr(function, "__module__", "").startswith(_PACKAGE):
+            self.said = True
+            print(COMPILING, file=sys.stderr, flush=True)
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _FirstCompilation())
