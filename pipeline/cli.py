@@ -10,30 +10,35 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import sys
 import warnings
 from pathlib import Path
 
 import click
-import numpy as np
 
 from . import __version__
-from .engine.analysis import analyse, en15302_parameters
-from .batch.config import DEFAULTS as RUN_DEFAULTS
-from .engine.conicity import METHODS
-from .engine.contact import FLANGE_TAN_GAMMA
-from .engine.setup import PLACEMENTS, applied_inclination, parse_inclination
 from .errors import InputError, InputWarning, one_line, printable
-from .engine.flags import assess
 from .rules.setup_ranges import setup_problems
-from .app.pair import (assemble, frame_columns, rail_frames, rail_warnings, side_warnings,
-                       track_frames, track_values, wheel_diameters, wheel_from_specs)
-from .measurement import load_profile
-from .measurement.two_rails import load_track
-from .measurement.smoothing import DEFAULT_METHOD, SMOOTHERS
-from .profiles import builtin_name
-from .tables import to_arrow, write_parquet
+
+# The library is imported inside the commands that use it: ``--help``, ``--version`` and
+# ``inspect`` start without numba and the engine, ``pair`` without the batch configuration
+# (pyarrow datasets) or scipy.signal. The options' choices and defaults are therefore
+# copies, each held against its source by tests/cli/test_cli_startup.py.
+
+#: :data:`pipeline.engine.conicity.METHODS`.
+METHODS = ("klingel", "regression", "harmonic", "integration")
+#: :data:`pipeline.engine.setup.PLACEMENTS`.
+PLACEMENTS = ("reference", "track")
+#: The keys of :data:`pipeline.measurement.smoothing.SMOOTHERS`.
+SMOOTHERS = ("adaptive", "arcs", "spline", "none")
+#: :data:`pipeline.measurement.smoothing.DEFAULT_METHOD`.
+DEFAULT_METHOD = "adaptive"
+#: The entries of :data:`pipeline.batch.config.DEFAULTS` the options show.
+RUN_DEFAULTS = {"gauge_mm": 1435.0, "back_to_back_mm": 1360.0, "diameter_mm": 920.0,
+                "inclination": 0.025, "rail_frame": "auto", "method": "klingel",
+                "roll": False, "step_mm": 0.1, "y_max_mm": 10.0, "smoothing": "adaptive"}
 
 
 #: ``conicity pair --roll``: UIC 519's contact without roll, with roll, or both.
@@ -103,6 +108,8 @@ class _OneLineErrors(click.Group):
 def _inclination_option(ctx, param, value):
     if value is None:
         return None
+    from .engine.setup import parse_inclination
+
     try:
         return parse_inclination(value)
     except ValueError as err:
@@ -187,6 +194,16 @@ def pair(wheel, wheel_left, rail, rail_left, diameter_right, diameter_left, plac
          back_to_back, inclination, rail_frame, accept_far_inclination, method, roll, step,
          y_max, smoothing, error_mm, out_dir, plot_path):
     """Contact geometry and equivalent conicity of one wheelset on one track."""
+    import numpy as np
+
+    from .app.pair import assemble, frame_columns, rail_warnings, track_frames, track_values
+    from .engine.analysis import analyse, en15302_parameters
+    from .engine.contact import FLANGE_TAN_GAMMA
+    from .engine.flags import assess
+    from .engine.setup import applied_inclination
+    from .measurement.two_rails import load_track
+    from .tables import to_arrow, write_parquet
+
     _refuse_out_of_range(gauge, back_to_back, inclination, diameter_right, diameter_left)
     track = None
     if not rail_left:
@@ -300,6 +317,8 @@ def _tan(value):
 
 def _print_curve(curve, flagged):
     """tan γe at ŷ = 1 .. 6 mm with its turning points, wavelength and flags."""
+    import numpy as np
+
     click.echo(" yhat [mm]  tan_gamma_e  y_min [mm]  y_max [mm]  lambda [m]  flags")
     for yhat in np.arange(1.0, 6.01, 1.0):
         i = np.flatnonzero(np.isclose(curve.yhat_mm, yhat))
@@ -322,6 +341,8 @@ def _print_curve(curve, flagged):
 def _print_parameters(variants, results, params):
     """The roll angle at y = 1 .. 6 mm and the EN 15302:2021 parameters (``params``, per
     variant, :func:`pipeline.engine.analysis.en15302_parameters`), one column per variant."""
+    import numpy as np
+
     names = ["with roll" if r else "no roll, implied" for r in variants]
     click.echo(" roll angle [mrad], + lowers the right wheel (no roll: implied by the contact "
                "heights)")
@@ -360,11 +381,11 @@ _SOURCES = {"option": "option", "header": "file header", "right": "as the right"
 
 def _finite(value):
     """``value`` as a float, None where it is NaN (a column's null)."""
-    return float(value) if np.isfinite(value) else None
+    return float(value) if math.isfinite(value) else None
 
 
 def _mm(value):
-    return f"{value:.2f} mm" if np.isfinite(value) else "not reached"
+    return f"{value:.2f} mm" if math.isfinite(value) else "not reached"
 
 
 def _pair_row(setup, method, diameters, flagged, wheel_right, wheel_left, rail_right,
@@ -405,6 +426,9 @@ def _pair_row(setup, method, diameters, flagged, wheel_right, wheel_left, rail_r
 def _rails(rail, rail_left, smoothing, error_mm, inclination, rail_frame, accept_far):
     """The right and left rail profiles and their frames on a track of ``inclination``
     (:func:`pipeline.app.pair.rail_frames`), with their warnings shown."""
+    from .app.pair import rail_frames, rail_warnings
+    from .measurement import load_profile
+
     rails = {}
     with _about(rail):
         rails["right"] = load_profile(rail, "rail", smoothing, error_mm)
@@ -425,6 +449,8 @@ def _wheelset(wheel, wheel_left, smoothing, error_mm, given):
     """``((right, left), diameters)``: the wheel profiles (:func:`pipeline.app.pair.
     wheel_from_specs`; the right wheel on both sides without ``wheel_left``) and their
     diameters (:func:`pipeline.app.pair.wheel_diameters`), with their warnings shown."""
+    from .app.pair import side_warnings, wheel_diameters, wheel_from_specs
+
     with _about(" + ".join(wheel)):
         right = wheel_from_specs(wheel, smoothing, error_mm)
     left = right
@@ -443,6 +469,8 @@ def _wheelset(wheel, wheel_left, smoothing, error_mm, given):
 def _placement(choice, rail, rail_left):
     if choice != "auto":
         return choice
+    from .profiles import builtin_name
+
     benchmark = all(r is None or builtin_name(r) == "uic519-rail-A" for r in (rail, rail_left))
     return "reference" if benchmark else "track"
 
@@ -486,6 +514,9 @@ def gauge_map_command(wheel, wheel_left, rail, rail_left, gauge_range, b2b_range
                       rail_frame, accept_far_inclination, diameter_right, diameter_left, method,
                       smoothing, error_mm, out_dir):
     """Equivalent conicity over a grid of track gauge and back-to-back distance."""
+    import numpy as np
+
+    from .tables import to_arrow, write_parquet
     from .engine.gauge_map import MAP_AMPLITUDES_MM, gauge_map, parse_range
 
     gauges = parse_range(gauge_range, "--gauge")
@@ -557,6 +588,8 @@ def validate(method, out_dir, errors, models, levels, runs, spacing, quick, case
     Exits with status 1 if any point leaves the widened band. With --errors, runs the
     measurement-error validation and reports it (exit status 0 once the report is done).
     """
+    import numpy as np
+
     given = {"--models": models, "--levels": levels, "--runs": runs, "--spacing": spacing,
              "--quick": quick or None, "--measuring": measuring, "--cases": case_list}
     if errors:
