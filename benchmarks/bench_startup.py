@@ -98,8 +98,10 @@ def main():
         todo = commands(Path(tmp) / "pair")
         times = {name: [] for name in todo}
         first = {name: run(argv, env, tmp) for name, argv in todo.items()}  # caches warm
-        print(f"  first pair run ({'numba compiling, ' if args.numba_cache == 'fresh' else ''}"
-              f"bytecode written): {first['conicity pair --wheel S1002 --rail 60E1']:.1f} s")
+        what = ["numba compiling"] * (args.numba_cache == "fresh") + \
+            ["bytecode written"] * (args.bytecode == "cached")
+        print(f"  first pair run ({', '.join(what) or 'caches as they were'}): "
+              f"{first['conicity pair --wheel S1002 --rail 60E1']:.1f} s")
         for _ in range(args.repeat):
             for name, argv in todo.items():
                 times[name].append(run(argv, env, tmp))

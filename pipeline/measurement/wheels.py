@@ -53,7 +53,6 @@ section that fails is dropped, not the wheel, unless fewer than ``min_sections``
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
 
 from ..errors import InputError
 from ..profiles import PointsProfile
@@ -305,6 +304,8 @@ def section_levels(sections, window_mm=SPREAD_WINDOW_MM, step_mm=0.5):
         NaN where a section does not reach. In that range (flange flank to field side) y
         rises along the profile, so z is a function of y there.
     """
+    from scipy.ndimage import uniform_filter1d  # here: a built-in pair starts without it
+
     at = np.arange(SPREAD_RANGE_MM[0], SPREAD_RANGE_MM[1] + step_mm / 2, step_mm)
     levels = np.full((len(sections), at.size), np.nan)
     for j, (y, z) in enumerate(sections):
@@ -419,6 +420,8 @@ def _spread(stacked, grid, step_mm):
     inside = (grid >= SPREAD_RANGE_MM[0]) & (grid <= SPREAD_RANGE_MM[1])
     if stacked is None or not inside.any():
         return spread
+    from scipy.ndimage import uniform_filter1d  # here: a built-in pair starts without it
+
     sections, spacing = stacked
     size = max(1, int(round(SPREAD_WINDOW_MM / spacing)))
     levels = []

@@ -11,7 +11,6 @@ radii and those junctions placed again (:mod:`.joins`), then a digitising grid's
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from .arcs import ARC_SIGMA_MIN_MM, fit_arc_chains
 from .breaks import find_breaks
@@ -69,6 +68,8 @@ def _piece_max(values, edges, reach):
     at = np.arange(values.size) + reach * (piece + 1)
     spread_out = np.full(values.size + reach * edges.size, -np.inf)
     spread_out[at] = values
+    from scipy.ndimage import maximum_filter1d  # here: a built-in pair starts without it
+
     return maximum_filter1d(spread_out, 2 * reach + 1)[at]
 
 
@@ -83,6 +84,8 @@ def _piece_mean(values, edges, size):
     j = np.arange(length.max() + size // 2)
     period = j % (2 * length)
     rows = values[edges[:-1, None] + np.where(period < length, period, 2 * length - 1 - period)]
+    from scipy.ndimage import uniform_filter1d  # here: a built-in pair starts without it
+
     return uniform_filter1d(rows, size, axis=1)[j < length]
 
 
