@@ -20,12 +20,13 @@ import pyarrow as pa
 from ..engine.analysis import analyse, en15302_parameters
 from ..app.pair import (assemble, frame_columns, rail_frames, rail_warnings, reader_notes,
                         side_warnings, track_frames, track_values, wheel_diameters,
-                        wheel_from_sections, wheel_from_specs)
+                        wheel_from_specs)
 from ..engine.setup import Setup
 from ..errors import InputError
+from ..stages import stage, take
 from ..engine.gauge_map import gauge_sweep, worst_gauge
 from ..engine.flags import assess, rail_heads
-from ..measurement import load_profile, measured_profile, sections_error_mm
+from ..measurement import load_profile, measured_profile, sections_error
 from ..io.track_geometry import read_track_geometry
 from ..measurement.rails import rail_geometry
 from ..measurement.track_geometry import CrossSectionGauge, cross_section_gauge
@@ -35,6 +36,7 @@ from ..profiles import builtin_profile
 from ..profiles.rail_wear import rail_wear
 from ..rules.mileage import measurement_mileage
 from .inputs import read_table, record_points
+from .prepared import prepared_wheel
 from .resources import LimitExceeded, failure_reason, limited
 from .store import OutputStore
 from .units import with_records
@@ -169,11 +171,13 @@ def _rail_frames(config, rails, names):
 
 
 def _pair(setup, config, wear=None, heads=None):
-    result = analyse(setup, step_mm=config.step_mm, y_max_mm=config.y_max_mm,
-                     method=config.method, roll=config.roll)
+    with stage("pairs"):
+        result = analyse(setup, step_mm=config.step_mm, y_max_mm=config.y_max_mm,
+                         method=config.method, roll=config.roll)
     table, curve = result.table, result.curve
-    flagged = assess(setup, table, curve, wear=wear, heads=heads, jump_lines=False,
-                     yhat_max_mm=max(AMPLITUDES_MM))
+    with stage("flags"):
+        flagged = assess(setup, table, curve, wear=wear, heads=heads, jump_lines=False,
+                         yhat_max_mm=max(AMPLITUDES_MM))
     at = curve.at(np.array(AMPLITUDES_MM, dtype=float))
     values = {f"tan_gamma_e_{k}mm": float(v) for k, v in zip(AMPLITUDES_MM, at)}
     lam = np.interp(3.0, curve.yhat_mm, curve.wavelength_m, left=np.nan, right=np.nan) \
@@ -206,9 +210,10 @@ def _gauge_range(setup, config, load_case):
     if not config.gauge_range_mm:
         return {"worst_gauge_mm": None, "worst_gauge_tan_gamma_e": None}
     gauges = np.asarray(config.gauge_range_mm)
-    values = gauge_sweep(setup, gauges + load_case.gauge_change_mm,
-                         config.gauge_range_amplitude_mm, config.step_mm, config.y_max_mm,
-                         config.method, config.roll)
+    with stage("flags"):
+        values = gauge_sweep(setup, gauges + load_case.gauge_change_mm,
+                             config.gauge_range_amplitude_mm, config.step_mm, config.y_max_mm,
+                             config.method, config.roll)
     gauge, value = worst_gauge(gauges, values)
     return {"worst_gauge_mm": gauge, "worst_gauge_tan_gamma_e": value}
 
@@ -291,7 +296,8 @@ def _curve_rows(tables, partition, keys, table, curve, curve_flags):
 
 def _read(records, loaded):
     """``[(points, metadata), ...]`` of the unit's profiles; the metadata are the record's keys."""
-    return [(record_points(r, loaded), {**dict(r.keys), "source": r.path}) for r in records]
+    with stage("read"):
+        return [(record_points(r, loaded), {**dict(r.keys), "source": r.path}) for r in records]
 
 
 def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
@@ -301,12 +307,13 @@ def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
     :func:`~.limits.limited`) becomes a reject; the others go on. A failed unit's rows are
     dropped: they are collected apart and added to the task's tables only on success.
     """
+    take()  # what the process counted between tasks is not this task's
     tables = _Tables()
     done, rejects, pairs, cache = [], [], 0, {}
     for unit in units:
         own = _Tables()
         try:
-            with limited(*limits):
+            with limited(*limits), stage("rows"):
                 pairs_of_unit = compute_unit(unit, own, cache)
         except (Exception, LimitExceeded) as err:  # noqa: BLE001 - one odd unit must not stop the night's run
             cache.clear()  # a limit may have struck while the cache was being filled
@@ -317,9 +324,10 @@ def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
         tables.merge(own)
         pairs += pairs_of_unit
         done.append(unit.checksum)
-    tables.stage(OutputStore(out_dir), run_id, task_id)
+    with stage("write"):
+        tables.stage(OutputStore(out_dir), run_id, task_id)
     return {"processed": done, "rejects": rejects, "pairs": pairs,
-            "profiles": sum(len(unit.records) for unit in units)}
+            "profiles": sum(len(unit.records) for unit in units), "stages": take()}
 
 
 def unit_limits(config):
@@ -346,8 +354,8 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
     for side in ("right", "left"):
         read = [(p, m) for p, m in profiles if m.get("side") == side]
         name = f"{'/'.join(map(str, unit.key[:3]))} {side} wheel"
-        wheels[side] = wheel_from_sections(read, name, config.smoothing, config.error_mm,
-                                           config.min_sections)
+        wheels[side] = prepared_wheel(config.prepared_wheels, read, name, config.smoothing,
+                                      config.error_mm, config.min_sections)
         ids = sorted({str(m["wheel_id"]) for _, m in read if m.get("wheel_id")})
         wheel_ids[side] = ", ".join(ids) or None
     diameters = wheel_diameters(wheels["right"], wheels["left"], default_mm=config.diameter_mm,
@@ -385,6 +393,7 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                "sections_left": wheels["left"].sections,
                "section_spread_right_mm": wheels["right"].section_spread_max_mm,
                "section_spread_left_mm": wheels["left"].section_spread_max_mm,
+               **_device_error_columns({side: wheels[side] for side in ("right", "left")}),
                "wheel_id_right": wheel_ids["right"], "wheel_id_left": wheel_ids["left"],
                "flags": "; ".join(base_flags + flags), "source_files": [unit.files],
                "diameter_right_source": diameters["right"][1],
@@ -403,6 +412,8 @@ def _fleet_unit(unit, config, rail_right, rail_left, tables, run_id, cache):
                     "rail_measured_inclination": frames[side]["measured_inclination"],
                     "rail_frame": frames[side]["frame"],
                     "rail_inclination_applied": frames[side]["inclination_applied"],
+                    "device_error_mm": wheels[side].device_error_mm,
+                    "device_error_source": wheels[side].device_error_source,
                     **stored_points(wheels[side].profile)})
     return pairs
 
@@ -433,8 +444,7 @@ def _measured_together(unit, config, profiles):
         raise InputError(unit.files[0], f"a two-rail measurement (frame track) and "
                          f"{len(profiles) - 1} other rail profile(s) at one chainage")
     (points, meta), = profiles
-    track = measured_track(points, meta, config.smoothing,
-                           sections_error_mm([(points, meta)], config.error_mm))
+    track = measured_track(points, meta, config.smoothing, config.error_mm)
     stated, flags = meta.get("track_gauge_mm"), ()
     if stated is not None and abs(stated - track.gauge_mm) > 0.5:  # UIC 519 s. 3: 0.5 mm
         flags = (f"the file states gauge {stated:g} mm, the rails measure "
@@ -460,10 +470,12 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     if together:
         rails, frames, gauge, inclination = _measured_together(unit, config, profiles)
     for points, meta in profiles if not together else ():
+        error = sections_error([(points, meta)], config.error_mm)
         rails[meta.get("side") or "unknown"] = measured_profile(
             points[:, 0], points[:, 1], "rail", meta.get("source", ""), config.smoothing,
-            sections_error_mm([(points, meta)], config.error_mm),
-            notes=[f"{meta.get('source', '')}: {n}" for n in reader_notes(meta)])
+            error.error_mm,
+            notes=[f"{meta.get('source', '')}: {n}" for n in reader_notes(meta)],
+            error_source=error.source)
     if "right" in rails and "left" in rails:
         rail_right, rail_left, which = rails["right"], rails["left"], "right+left"
     elif len(rails) == 1:
@@ -475,8 +487,12 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     for side, rail in rails.items():  # the rails as used, for the report's pair figures
         tables.add(("profiles", "rail_profiles"), unit.partition,
                    {"unit_checksum": unit.checksum, "run_id": run_id,
-                    "track": unit.key[1] or None, "side": side, **stored_points(rail)})
-    geometry = rail_geometry(rail_right)
+                    "track": unit.key[1] or None, "side": side,
+                    "device_error_mm": getattr(rail, "device_error_mm", None),
+                    "device_error_source": getattr(rail, "device_error_source", None),
+                    **stored_points(rail)})
+    with stage("rail geometry"):
+        geometry = rail_geometry(rail_right)
     rail_right.cache["head_inclination"] = geometry["inclination"]  # fitted once
     used = {"right": rail_right, "left": rail_left}
     names = {side: (r.name or unit.files[0]) for side, r in used.items()}
@@ -485,13 +501,15 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     rail_flags = rail_warnings(used, frames)
     if which != "right+left":
         rail_flags = [f"only the {which} rail measured: used on both sides"] + rail_flags
-    heads = {"right": rail_heads(rail_right), "left": rail_heads(rail_left)}
+    with stage("rail geometry"):
+        heads = {"right": rail_heads(rail_right), "left": rail_heads(rail_left)}
     metas = [m for _, m in profiles]
     measured = min((m["measured_at"] for m in metas if m.get("measured_at")), default=None)
     if not together:
         gauge, inclination = _gauge(config, unit, metas), None
-    wear, wear_flags = _rail_wear(rails, metas,
-                                  _profile(config.design_rail, "rail", "none", None))
+    with stage("rail wear"):
+        wear, wear_flags = _rail_wear(rails, metas,
+                                      _profile(config.design_rail, "rail", "none", None))
     rail_flags += list(gauge.flags) + wear_flags
     keys = {"unit_checksum": unit.checksum, "run_id": run_id}
     pairs = 0
@@ -517,13 +535,27 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
                    "flags": "; ".join(flags), "source_files": [unit.files],
                    "rail_heads_right": len(heads["right"]),
                    "rail_heads_left": len(heads["left"]),
-                   "flangeway_mm": _flangeway(flagged.guards)}
+                   "flangeway_mm": _flangeway(flagged.guards),
+                   **_device_error_columns(used)}
             tables.add(("summary", "summary_survey"), unit.partition, row)
             _curve_rows(tables, unit.partition,
                         {**keys, "load_case": load_case.name, "reference": spec.name},
                         table, curve, flagged.curve_columns)
             pairs += 1
     return pairs
+
+
+def _device_error_columns(measured):
+    """``device_error_{side}_mm`` and ``device_error_source_{side}`` of a summary row: the
+    bound of the device error each side's measured profile (``measured``: side -> a
+    :class:`~pipeline.app.pair.Wheel` or a rail profile) was smoothed with, and where it came
+    from (header, estimated, config, default)."""
+    out = {}
+    for side in ("right", "left"):
+        out[f"device_error_{side}_mm"] = getattr(measured[side], "device_error_mm", None)
+        out[f"device_error_source_{side}"] = getattr(measured[side], "device_error_source",
+                                                     None)
+    return out
 
 
 def _flangeway(guards):

@@ -1,10 +1,11 @@
 """The command line's start: each command imports only what it uses.
 
-``--help``, ``--version`` and ``inspect`` start without numba and the engine; ``pair`` without
-pandas, scipy.signal or the batch configuration; the first process that compiles numba's
-loops says so on stderr, one that finds them cached says nothing. The options' choices and
-defaults are copies in :mod:`pipeline.cli` (so that its import stays light), held here
-against their sources. The times themselves: ``benchmarks/bench_startup.py``.
+``--help`` and ``--version`` start without numba, numpy and the engine, ``inspect`` without
+the engine (it runs the plausibility checks' and the smoothing's compiled loops, so it loads
+numba); ``pair`` without pandas, scipy.signal or the batch configuration; the first process
+that compiles numba's loops says so on stderr, one that finds them cached says nothing. The
+options' choices and defaults are copies in :mod:`pipeline.cli` (so that its import stays
+light), held here against their sources. The times themselves: ``benchmarks/bench_startup.py``.
 """
 
 import json
@@ -54,11 +55,11 @@ def test_help_and_version_load_nothing_heavy(args):
     assert not loaded, f"conicity {' '.join(args)} loaded {sorted(loaded)}"
 
 
-def test_inspect_loads_neither_numba_nor_the_engine():
+def test_inspect_loads_neither_the_engine_nor_the_batch_jobs():
     code, loaded, proc = _loaded("inspect", SAMPLE)
     assert code == 0, proc.stderr
     assert "wheel profile" in proc.stdout
-    assert not loaded & {"numba", "pipeline.engine", "pipeline.batch", "pandas", "dask"}, loaded
+    assert not loaded & {"pipeline.engine", "pipeline.batch", "pandas", "dask"}, loaded
 
 
 def test_a_builtin_pair_loads_no_pandas_nor_scipy_signal(tmp_path):
@@ -88,7 +89,7 @@ _COMPILE = "from pipeline.engine.kernels.conicity import _maximum; _maximum(1.0,
 
 
 def test_the_first_compilation_says_so_once_and_a_cached_run_says_nothing(tmp_path):
-    from pipeline.engine.kernels.jit import COMPILING
+    from pipeline.jit import COMPILING
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     first, second = (subprocess.run([sys.executable, "-c", _COMPILE], capture_output=True,

@@ -30,9 +30,8 @@ from numba import njit
 from numba.core import event
 
 #: The line a process prints on stderr when it starts compiling the loops, once.
-COMPILING = ("conicity: compiling the pipeline's loops with numba (the first run after an "
-             "install or an update: about 20 s, 40 s with wheelset roll; later runs load "
-             "them from numba's cache) ...")
+COMPILING = ("conicity: compiling the pipeline's loops with numba, once after an install or "
+             "an update (about 20 to 40 s; later runs load them from numba's cache) ...")
 
 #: The options of every compiled loop (with ``cache=True`` where a cache can be kept).
 OPTIONS = {"error_model": "numpy", "nogil": True}
