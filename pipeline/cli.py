@@ -8,7 +8,9 @@ dropped, numerical warnings nobody expected) as one line each.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import gc
 import json
 import math
 import os
@@ -40,6 +42,12 @@ RUN_DEFAULTS = {"gauge_mm": 1435.0, "back_to_back_mm": 1360.0, "diameter_mm": 92
                 "inclination": 0.025, "rail_frame": "auto", "method": "klingel",
                 "roll": False, "step_mm": 0.1, "y_max_mm": 10.0, "smoothing": "adaptive"}
 
+
+# At its exit the interpreter collects every object still alive, numba's typing tables among
+# them once a compiled loop has run: half a second of a pair's 1.5 s. A process that ends
+# needs none of it freed: the objects are frozen out of the collection (gc.freeze) once the
+# other exit handlers have run.
+atexit.register(gc.freeze)
 
 #: ``conicity pair --roll``: UIC 519's contact without roll, with roll, or both.
 ROLL_CHOICES = ("off", "on", "compare")
