@@ -58,7 +58,7 @@ def main():
     runs = [("", "1/40")] + ([("rerun_", "1/20")] if args.rerun else [])
     for prefix, inclination in runs:
         config = work / f"fleet{prefix}.toml"
-        # The generated files state their instrument: its error is the gauge's.
+        # The gauge's error stated, as a user who knows the instrument would.
         config.write_text(f'job = "fleet"\ninputs = ["{archive}"]\n[rail]\nright = "60E1"\n'
                           f'inclination = "{inclination}"\n[measurement]\nerror_mm = 0.025\n'
                           f'[batch]\nprepared_wheels = "{prepared}"\n')

@@ -1,10 +1,12 @@
-"""Where a process spends its time: seconds per named stage, each stage's own time only.
+"""Where a task spends its time: seconds per named stage, each stage's own time only.
 
 The fleet and survey runs (``benchmarks/bench_fleet.py --profile``) report the share of each
 stage (index, read, check, smooth, average, pairs, flags, write ...). A stage opened inside
-another pauses the outer one, so the stages add up to the time measured, never to more.
-Timing costs two clock reads and a lock per stage (about 1 µs). The stages of each thread
-nest on their own; the totals are the process's.
+another pauses the outer one, so the stages add up to the time measured, never to more. The
+clock is the wall clock (``time.perf_counter``): in a worker that computes one task at a time,
+about its CPU time. Each thread counts its own stages (a task runs on one thread), and
+:func:`take` hands a thread its totals, so tasks running side by side in one process (dask's
+threads) keep theirs apart. Timing costs two clock reads per stage (below 1 µs).
 """
 
 from __future__ import annotations
@@ -12,34 +14,39 @@ from __future__ import annotations
 import functools
 import threading
 import time
-from collections import defaultdict
 from contextlib import contextmanager
 
-_TOTALS = defaultdict(float)
-_LOCK = threading.Lock()
-_THREAD = threading.local()  # .open: [name, start] of the thread's open stages, innermost last
+_THREAD = threading.local()  # .totals: {name: seconds}; .open: [[name, start], ...], innermost last
+
+
+def _state():
+    if not hasattr(_THREAD, "totals"):
+        _THREAD.totals, _THREAD.open = {}, []
+    return _THREAD.totals, _THREAD.open
 
 
 @contextmanager
 def stage(name):
     """Count the time spent inside the block, less that of stages opened inside it, as
     ``name``'s (seconds of wall-clock time)."""
-    opened = getattr(_THREAD, "open", None)
-    if opened is None:
-        opened = _THREAD.open = []
+    totals, opened = _state()
     now = time.perf_counter()
     if opened:
-        _count(opened[-1][0], now - opened[-1][1])
+        outer = opened[-1]
+        totals[outer[0]] = totals.get(outer[0], 0.0) + now - outer[1]
     mine = [name, now]
     opened.append(mine)
     try:
         yield
     finally:
-        now = time.perf_counter()
-        _count(name, now - mine[1])
-        opened.pop()
-        if opened:
-            opened[-1][1] = now
+        try:
+            now = time.perf_counter()
+            totals[name] = totals.get(name, 0.0) + now - mine[1]
+        finally:  # an exception raised by a signal handler must not leave the stage open
+            while opened and opened.pop() is not mine:
+                pass
+            if opened:
+                opened[-1][1] = now
 
 
 def timed(name):
@@ -53,16 +60,12 @@ def timed(name):
     return decorate
 
 
-def _count(name, seconds):
-    with _LOCK:
-        _TOTALS[name] += seconds
-
-
 def take():
-    """The seconds per stage counted since the last call (and start counting anew)."""
-    with _LOCK:
-        totals = dict(_TOTALS)
-        _TOTALS.clear()
+    """The seconds per stage this thread counted since its last call (and start anew; a
+    stage left open by an interrupted task is closed)."""
+    totals, opened = _state()
+    _THREAD.totals = {}
+    opened.clear()
     return totals
 
 

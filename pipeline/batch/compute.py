@@ -210,7 +210,7 @@ def _gauge_range(setup, config, load_case):
     if not config.gauge_range_mm:
         return {"worst_gauge_mm": None, "worst_gauge_tan_gamma_e": None}
     gauges = np.asarray(config.gauge_range_mm)
-    with stage("flags"):
+    with stage("gauge range"):
         values = gauge_sweep(setup, gauges + load_case.gauge_change_mm,
                              config.gauge_range_amplitude_mm, config.step_mm, config.y_max_mm,
                              config.method, config.roll)
@@ -307,7 +307,7 @@ def _task(run_id, task_id, units, out_dir, compute_unit, limits=(None, None)):
     :func:`~.limits.limited`) becomes a reject; the others go on. A failed unit's rows are
     dropped: they are collected apart and added to the task's tables only on success.
     """
-    take()  # what the process counted between tasks is not this task's
+    take()  # what this thread counted before the task is not the task's
     tables = _Tables()
     done, rejects, pairs, cache = [], [], 0, {}
     for unit in units:

@@ -469,20 +469,23 @@ def config_from_text(text, path, stored=False):
         unit_time_limit_s=batch["unit_time_limit_s"],
         unit_memory_limit_mb=batch["unit_memory_limit_mb"],
         keep_result_on_reject=batch["keep_result_on_reject"],
-        prepared_wheels=_prepared_folder(batch["prepared_wheels"]),
+        prepared_wheels=_prepared_folder(batch["prepared_wheels"], base),
         prepared_wheels_max_mb=batch["prepared_wheels_max_mb"], text=text, **limit_values,
         **matrix, **gauge_range, **geometry,
     )
 
 
-def _prepared_folder(value):
-    """The folder of prepared wheels ``[batch] prepared_wheels`` names: "" the user's cache
+def _prepared_folder(value, base):
+    """The folder of prepared wheels ``[batch] prepared_wheels`` names (relative to the
+    configuration's folder ``base``, as its other paths): "" the user's cache
     (:func:`pipeline.batch.prepared.default_folder`), ``"off"`` none (None)."""
     from .prepared import default_folder
 
     if value.strip().lower() == "off":
         return None
-    return str(Path(value).expanduser()) if value.strip() else str(default_folder())
+    if not value.strip():
+        return str(default_folder())
+    return str((Path(base) / Path(value).expanduser()).resolve())
 
 
 def _track_geometry(table, job, base, where, read=True):

@@ -6,20 +6,25 @@ aligned, averaged, smoothed, its wear measured) depends on its sections' points 
 values, its name, the measurement settings (smoothing, device error, fewest sections) and the
 code that prepared it. The key of a prepared wheel is a SHA-256 of all of them: the points'
 bytes, the metadata, the settings, and a fingerprint of the package's source files and of the
-numpy and scipy versions, so a changed file, setting or program never finds a stale wheel.
+numpy, scipy and numba versions, so a changed file, setting or program never finds a stale
+wheel.
 
 Each wheel is one file ``<folder>/<key[:2]>/<key>.wheel``: a JSON header (its scalar
 fields, warnings, wear values) and the profile's points as float64, written to a temporary
-name and renamed (a killed run leaves no half file under a key; one that cannot be read is
-prepared again). Nothing is unpickled. The folder keeps at most ``max_mb`` (oldest use
-dropped first, :func:`prune`).
+file of its own and renamed (a killed run leaves no half file under a key; one that cannot be
+read is prepared again). Nothing is unpickled. A folder that cannot be written or read only
+costs the preparation. The folder keeps at most ``max_mb`` (oldest use dropped first,
+:func:`prune`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import tempfile
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -31,6 +36,7 @@ from ..profiles import PointsProfile
 #: Format of the files; part of every key.
 FORMAT = "conicity-prepared-wheel-1"
 _SUFFIX = ".wheel"
+_TEMPORARY = ".tmp"
 
 
 def default_folder():
@@ -44,10 +50,12 @@ def default_folder():
 
 @lru_cache(maxsize=1)
 def code_fingerprint():
-    """SHA-256 of the package's source files and the numpy and scipy versions."""
+    """SHA-256 of the package's source files and the numpy, scipy and numba versions."""
+    import numba
     import scipy
 
-    digest = hashlib.sha256(f"{FORMAT}\0{np.__version__}\0{scipy.__version__}".encode())
+    digest = hashlib.sha256(
+        f"{FORMAT}\0{np.__version__}\0{scipy.__version__}\0{numba.__version__}".encode())
     package = Path(__file__).resolve().parents[1]
     for path in sorted(package.rglob("*.py")):
         digest.update(str(path.relative_to(package)).encode() + b"\0" + path.read_bytes())
@@ -101,15 +109,19 @@ def _save(path, wheel):
               "points": int(wheel.profile.material_y_mm.size)}
     text = json.dumps(header).encode()
     points = np.vstack(wheel.profile.material())  # as given: a grid, y increasing
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temporary = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(temporary, "wb") as stream:
+        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY,
+                                             dir=path.parent)
+        with os.fdopen(handle, "wb") as stream:
             stream.write(len(text).to_bytes(8, "little") + text)
             stream.write(np.ascontiguousarray(points, dtype="<f8").tobytes())
         os.replace(temporary, path)
     except OSError:
-        temporary.unlink(missing_ok=True)
+        if temporary is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
 
 
 def _load(path):
@@ -121,39 +133,48 @@ def _load(path):
         if header.get("format") != FORMAT:
             return None
         points = np.frombuffer(blob, dtype="<f8", offset=8 + size).reshape(2, header["points"])
-        os.utime(path)  # its last use, for prune
-    except (OSError, ValueError, KeyError, TypeError):
+        profile = PointsProfile(header["profile_name"], "wheel", points[0].copy(),
+                                points[1].copy())
+        profile.device_error_mm = header["device_error_mm"]
+        profile.device_error_source = header["device_error_source"]
+        wheel = Wheel(profile, header["name"],
+                      header_diameters_mm=[tuple(d) for d in header["header_diameters_mm"]],
+                      side=header["side"], wear=header["wear"], warnings=header["warnings"],
+                      sections=header["sections"],
+                      section_spread_max_mm=header["section_spread_max_mm"],
+                      device_error_mm=header["device_error_mm"],
+                      device_error_source=header["device_error_source"])
+    except Exception:  # noqa: BLE001 - whatever is wrong with an entry, prepare it again
         return None
-    profile = PointsProfile(header["profile_name"], "wheel", points[0].copy(), points[1].copy())
-    profile.device_error_mm = header["device_error_mm"]
-    profile.device_error_source = header["device_error_source"]
-    return Wheel(profile, header["name"],
-                 header_diameters_mm=[tuple(d) for d in header["header_diameters_mm"]],
-                 side=header["side"], wear=header["wear"], warnings=header["warnings"],
-                 sections=header["sections"],
-                 section_spread_max_mm=header["section_spread_max_mm"],
-                 device_error_mm=header["device_error_mm"],
-                 device_error_source=header["device_error_source"])
+    with contextlib.suppress(OSError):  # its last use, for prune (a read-only folder: none)
+        os.utime(path)
+    return wheel
 
 
 def prune(folder, max_mb):
     """Delete the least recently used wheels of ``folder`` until it holds at most ``max_mb``
-    MiB; returns the number deleted."""
+    MiB, and temporary files over an hour old (of writers killed mid-write); returns the
+    number of wheels deleted. What cannot be deleted stays."""
     folder = Path(folder)
     if not folder.is_dir():
         return 0
-    entries = []
+    entries, stale = [], time.time() - 3600
+    for path in folder.glob("*/.*"):
+        with contextlib.suppress(OSError):
+            if path.name.endswith(_TEMPORARY) and path.stat().st_mtime < stale:
+                path.unlink()
     for path in folder.glob(f"*/*{_SUFFIX}"):
-        try:
+        with contextlib.suppress(OSError):
             stat = path.stat()
-        except OSError:
-            continue
-        entries.append((stat.st_mtime, stat.st_size, path))
+            entries.append((stat.st_mtime, stat.st_size, path))
     total, limit, deleted = sum(e[1] for e in entries), max_mb * 2**20, 0
     for _, size, path in sorted(entries):
         if total <= limit:
             break
-        path.unlink(missing_ok=True)
+        try:
+            path.unlink()
+        except OSError:
+            continue
         total -= size
         deleted += 1
     return deleted

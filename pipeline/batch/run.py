@@ -88,7 +88,8 @@ class RunSummary:
     recovered: tuple = ((), ())
     warnings: list = field(default_factory=list)
     #: Seconds per stage summed over the tasks (:mod:`pipeline.stages`), and the driver's
-    #: own wall-clock seconds per step (``start``, ``list``, ``group``, ``commit``, ...).
+    #: own wall-clock seconds per step from the listing of the inputs on (``list``,
+    #: ``index``, ``group``, ``compute``, ``manifest``, ``commit``, ``derived``).
     stages: dict = field(default_factory=dict)
     driver: dict = field(default_factory=dict)
 
@@ -101,7 +102,7 @@ class RunSummary:
 def _timed(name, function, *args):
     """``(function(*args), seconds per stage)`` of a task, its own time counted as ``name``
     (:mod:`pipeline.stages`)."""
-    take()  # what the process counted between tasks is not this task's
+    take()  # what this thread counted before the task is not the task's
     with stage(name):
         result = function(*args)
     return result, take()

@@ -58,7 +58,7 @@ def local_deviation_loop(p, w):
                 for c in range(2):
                     a[c] = _median(p, 0, i, c)
             else:
-                a[:] = med[min(i - w, n - w)]
+                a[:] = med[i - w]
             if i + 1 > n - w:
                 for c in range(2):
                     b[c] = _median(p, i + 1, min(i + 1 + w, n), c)

@@ -125,3 +125,25 @@ def test_prune_drops_the_least_recently_used_first(tmp_path):
         os.utime(path, (1000 + i, 1000 + i))
     assert prepared.prune(tmp_path, 1) == 2
     assert sorted(p.name for p in tmp_path.glob("*/*.wheel")) == ["02x.wheel", "03x.wheel"]
+
+
+def test_a_folder_that_cannot_be_written_only_costs_the_preparation(tmp_path):
+    read = [read_profile(str(p)) for p in sorted(MONTH.glob("640001_1R_s*.whl"))]
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    wheel = prepared.prepared_wheel(blocker / "prepared", read, "w", "adaptive")
+    assert wheel.sections == 4 and not list(tmp_path.glob("**/*.wheel"))
+
+
+def test_the_folder_is_the_configurations_own_relative_path_the_cache_or_none(tmp_path,
+                                                                             monkeypatch):
+    monkeypatch.setenv("CONICITY_CACHE_DIR", str(tmp_path / "cache"))
+    folders = {}
+    for name, value in (("relative", "kept"), ("default", ""), ("none", "off")):
+        config = tmp_path / "configs" / f"{name}.toml"
+        config.parent.mkdir(exist_ok=True)
+        config.write_text(f'job = "fleet"\ninputs = ["{MONTH}"]\n[batch]\n'
+                          f'prepared_wheels = "{value}"\n')
+        folders[name] = load_config(config).prepared_wheels
+    assert folders == {"relative": str((tmp_path / "configs" / "kept").resolve()),
+                       "default": str(tmp_path / "cache" / "prepared"), "none": None}

@@ -170,3 +170,72 @@ def test_departures_take_numpy_nanmedian_of_the_other_sections():
             known = np.isfinite(d)
             assert rms[j] == np.sqrt(np.mean(d[known] ** 2))
             assert largest[j] == d[known].max()
+
+
+def _repeats_by_kd_tree(y, z, tol_mm=0.05, min_points=5, exclude_mm=2.0, segment_mm=2.0):
+    """:func:`repeated_points`' mask and sources by scipy's KD-tree pairs within reach, the
+    segments touching each pair's earlier point measured in numpy."""
+    from scipy.spatial import cKDTree
+
+    p = np.column_stack([y, z]).astype(float)
+    n = p.shape[0]
+    repeat, source = np.zeros(n, dtype=bool), np.full(n, -1)
+    step = np.hypot(*np.diff(p, axis=0).T)
+    arc = np.r_[0.0, np.cumsum(step)]
+    short = step[step <= segment_mm]
+    reach = tol_mm + 0.5 * (float(short.max()) if short.size else 0.0)
+    pairs = cKDTree(p).query_pairs(reach, output_type="ndarray")
+    if pairs.size == 0:
+        return repeat, source
+    j, i = pairs.min(axis=1), pairs.max(axis=1)
+    k, i = np.concatenate([j - 1, j]), np.concatenate([i, i])
+    ok = (k >= 0) & (k + 1 < i)
+    k, i = k[ok], i[ok]
+    ok = (step[k] <= segment_mm) & (arc[i] - arc[k + 1] >= exclude_mm)
+    k, i = k[ok], i[ok]
+    if i.size == 0:
+        return repeat, source
+    a, ab = p[k], p[k + 1] - p[k]
+    t = np.clip(((p[i] - a) * ab).sum(axis=1) / np.maximum((ab ** 2).sum(axis=1), 1e-300),
+                0.0, 1.0)
+    d = np.hypot(*(p[i] - a - t[:, None] * ab).T)
+    best = np.full(n, np.inf)
+    np.minimum.at(best, i, d)
+    edges = np.diff(np.r_[0, (best <= tol_mm).astype(np.int8), 0])
+    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        if stop - start >= min_points:
+            repeat[start:stop] = True
+    order = np.lexsort((d, i))
+    first_i, nearer = i[order], (k + (t >= 0.5))[order]
+    first = np.r_[True, first_i[1:] != first_i[:-1]]
+    source[first_i[first]] = nearer[first]
+    source[~repeat] = -1
+    return repeat, source
+
+
+def test_repeated_stretches_equal_a_kd_tree_search():
+    """The compiled sweep against scipy's KD-tree: real files, and traces with a duplicated
+    block of lines, a stretch measured twice with noise, and a vertical face (many points
+    at one y)."""
+    from pipeline.io import read_profiles
+    from pipeline.profiles.plausibility import repeated_points
+
+    traces = [read_profiles(str(DATA / name))[0][0]
+              for name in ("right-wheel-v1-pre-dry.whl", "rail_left_iter288.ban")]
+    rng = np.random.default_rng(11)
+    s = np.linspace(0.0, 60.0, 400)
+    curve = np.column_stack([s, 0.002 * (s - 30.0) ** 2])
+    traces.append(np.vstack([curve[:250], curve[100:160], curve[250:]]))  # lines duplicated
+    again = curve[150:200] + rng.normal(0.0, 0.01, (50, 2))  # run back over, noisy
+    traces.append(np.vstack([curve[:200], again[::-1], curve[200:]]))
+    face = np.column_stack([np.full(120, 5.0) + rng.normal(0.0, 0.005, 120),
+                            np.linspace(0.0, 30.0, 120)])
+    traces.append(np.vstack([curve[:100], face + [curve[99, 0], 0.0], curve[100:] + [0, 30]]))
+    found = 0
+    for points in traces:
+        expected = _repeats_by_kd_tree(points[:, 0], points[:, 1])
+        got = repeated_points(points[:, 0], points[:, 1])
+        np.testing.assert_array_equal(got[0], expected[0])
+        np.testing.assert_array_equal(got[1], expected[1])
+        found += int(got[0].sum())
+    assert found >= 100  # the duplicated and the remeasured stretches

@@ -182,7 +182,7 @@ def refine_joined(data, free, breaks, kinds, join, reach):
     """
     breaks = breaks.copy()
     c, n = data.shape
-    lam = np.empty(free.size)
+    lam, trial = np.empty(free.size), np.empty(free.size)
     low, inverse, f = np.empty((n, _BAND + 1)), np.empty(n), np.empty_like(data)
     prefix_low, prefix_inverse, prefix_f = np.empty_like(low), np.empty_like(inverse), \
         np.empty_like(f)
@@ -196,12 +196,13 @@ def refine_joined(data, free, breaks, kinds, join, reach):
         above = breaks[k + 1] - 4 if k + 1 < breaks.size else n - 5
         first_gap = max(breaks[k] - reach, below)
         # Rows before the first candidate's changes factor alike for every candidate with
-        # the same join weight: factored once, for the first candidate.
+        # the same join weight: factored once, for the first candidate that factors (the
+        # others, with another weight, from the first row).
         same_rows = max(0, first_gap - 2)
         best, best_gap, prefix_weight = np.inf, -1, np.nan
         _cut(free, breaks, k, lam)
         for gap in range(first_gap, min(breaks[k] + reach, above) + 1):
-            trial = lam.copy()
+            trial[:] = lam
             for j in range(max(0, gap - 2), min(trial.size, gap + 1)):
                 trial[j] = 0.0
             weight = _JOIN_WEIGHT * max(1.0, trial.max())
