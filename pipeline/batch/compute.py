@@ -497,7 +497,8 @@ def _survey_unit(unit, config, references, tables, run_id, cache):
     used = {"right": rail_right, "left": rail_left}
     names = {side: (r.name or unit.files[0]) for side, r in used.items()}
     if not together:
-        frames = _rail_frames(config, used, names)
+        with stage("rail geometry"):  # the head's tilt of each rail, fitted
+            frames = _rail_frames(config, used, names)
     rail_flags = rail_warnings(used, frames)
     if which != "right+left":
         rail_flags = [f"only the {which} rail measured: used on both sides"] + rail_flags

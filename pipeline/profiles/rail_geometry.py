@@ -142,8 +142,22 @@ def head_inclination(rail, design=None, depth_mm=GAUGE_POINT_DEPTH_MM):
         model = design.z_mm(y0 - dy)
         return np.where(np.isfinite(model), z0 - model - dz, 1.0)
 
-    fits = [least_squares(residual, x0=[a0, centre, top], loss="soft_l1", f_scale=0.05,
-                          bounds=([-0.2, -np.inf, -np.inf], [0.2, np.inf, np.inf]))
+    def jacobian(p):
+        # d/da of z0 - model(y0 - dy) - dz, and d/d(dy), d/d(dz); a point off the design
+        # (residual 1) has none.
+        a, dy, dz = p
+        c, s = np.cos(a), np.sin(a)
+        slope = design.z_mm(y * c - z * s - dy, derivative=1)
+        inside = np.isfinite(slope)
+        slope = np.where(inside, slope, 0.0)
+        out = np.empty((y.size, 3))
+        out[:, 0] = np.where(inside, (y * c - z * s) + slope * (y * s + z * c), 0.0)
+        out[:, 1] = slope
+        out[:, 2] = np.where(inside, -1.0, 0.0)
+        return out
+
+    fits = [least_squares(residual, x0=[a0, centre, top], jac=jacobian, loss="soft_l1",
+                          f_scale=0.05, bounds=([-0.2, -np.inf, -np.inf], [0.2, np.inf, np.inf]))
             for a0 in (-0.03, 0.0, 0.03)]
     best = min((f for f in fits if f.success), key=lambda f: f.cost, default=None)
     return float(np.tan(best.x[0])) if best is not None else None
