@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,8 +18,10 @@ from pipeline.io import read_profile
 from pipeline.measurement.rails import group_sections, rail_geometry, head_inclination
 from pipeline.measurement.smoothing import curve_parameter
 from pipeline.measurement.wheels import average_sections
-from pipeline.measurement import measured_profile
+from pipeline.measurement import load_profile, measured_profile
 from pipeline.profiles import builtin_profile
+
+from conftest import DATA
 
 
 def sampled(profile, spacing_mm=0.1, start=None, stop=None):
@@ -83,6 +86,31 @@ def test_head_inclination_of_a_canted_design_rail():
     rail = builtin_profile("60E1")
     for tan in (0.0, 1 / 40, 1 / 20):
         assert head_inclination(rail.inclined(tan)) == pytest.approx(tan, abs=1e-4)
+
+
+def test_head_tilt_with_its_jacobian_equals_the_fit_by_finite_differences(monkeypatch):
+    """The analytic Jacobian of the head-tilt fit against scipy's finite differences: the
+    same tilt within the fit's tolerance, on real and sample rails, upright and canted."""
+    import scipy.optimize
+
+    from pipeline.profiles import rail_geometry as geometry_module
+
+    rails = [load_profile(str(DATA / name), "rail")
+             for name in ("rail_left_iter288.ban", "MBench_UIC60_v3.ban")]
+    rails += [load_profile(str(p), "rail") for p in sorted(
+        (Path(__file__).resolve().parents[2] / "data_samples" / "line" / "L4711"
+         / "track1").glob("*.ban"))[:6]]
+    rails.append(builtin_profile("60E1").inclined(1 / 20))
+    analytic = [head_inclination(rail) for rail in rails]
+
+    def by_differences(*args, **kwargs):
+        kwargs.pop("jac")
+        return scipy.optimize.least_squares(*args, **kwargs)
+
+    monkeypatch.setattr(geometry_module, "least_squares", by_differences)
+    numeric = [head_inclination(rail) for rail in rails]
+    assert None not in analytic
+    np.testing.assert_allclose(analytic, numeric, rtol=0, atol=1e-6)
 
 
 def test_rail_sections_need_eleven_regular_profiles():
