@@ -14,7 +14,8 @@ when it starts) and pays for the index and the pairs only.
 
 With ``--profile``, also each stage's share of the workers' time (:mod:`pipeline.stages`:
 index, read, check, smooth, average, pairs, flags, write, rows: the rest of a unit) and the
-driver's own steps (list, index, group, compute, manifest, commit, derived: wall-clock).
+driver's own steps (list, index, group, compute, staging, manifest, commit, derived:
+wall-clock).
 
 Run: ``python benchmarks/bench_fleet.py [--wheelsets 2000] [--format miniprof|csv|parquet]
 [--rerun] [--profile]``

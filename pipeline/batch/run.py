@@ -89,7 +89,8 @@ class RunSummary:
     warnings: list = field(default_factory=list)
     #: Seconds per stage summed over the tasks (:mod:`pipeline.stages`), and the driver's
     #: own wall-clock seconds per step from the listing of the inputs on (``list``,
-    #: ``index``, ``group``, ``compute``, ``manifest``, ``commit``, ``derived``).
+    #: ``index``, ``group``, ``compute``, ``staging``, ``manifest``, ``commit``,
+    #: ``derived``).
     stages: dict = field(default_factory=dict)
     driver: dict = field(default_factory=dict)
 
@@ -570,7 +571,6 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
     indexed = [result for result, _ in timed]
     for _, seconds in timed:
         add(staged.stages, seconds)
-    clock.lap("index")
     unreadable = [read_table(f).filter(pc.is_valid(pc.field("reject"))) for f, _, _ in indexed]
     paths, checksums, reasons = ([v for t in unreadable for v in t.column(k).to_pylist()]
                                  for k in ("path", "checksum", "reject"))
@@ -580,6 +580,7 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
     staged.rejected_paths = set(paths)
     staged.open_rejects = _open_rejects(store)
     counts = np.sum([c for _, _, c in indexed], axis=0) if indexed else np.zeros(SHARDS, int)
+    clock.lap("index")
     progress.start("computing", int(counts.sum()))
 
     def each(result):
@@ -622,6 +623,7 @@ def _stage(config, store, run_id, done, workers, progress, strict=False):
             set(staged.superseded))
     if staged.resolved:
         store.stage_resolved(run_id, staged.resolved)
+    clock.lap("staging")  # the rejects and the rows the run supersedes
     return staged
 
 
