@@ -10,7 +10,7 @@ import importlib
 import pytest
 
 MODULES = ["pipeline.engine.analysis", "pipeline.engine.contact", "pipeline.engine.conicity",
-           "pipeline.engine.gauge_map", "pipeline.engine.flags", "pipeline.tables",
+           "pipeline.engine.gauge_map", "pipeline.profiles.peaks", "pipeline.tables",
            "pipeline.rules.forecast_model",
            "pipeline.rules.track_limits", "pipeline.profiles.rail_wear",
            "pipeline.rules.mileage"]

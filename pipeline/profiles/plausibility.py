@@ -49,6 +49,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..stages import timed
+from .peaks import prominent_peaks
 from .trace_kernels import earlier_segments, local_deviation_loop
 
 #: Points either side whose medians form the chord a point is compared with. 4 points of
@@ -466,10 +467,8 @@ def head_tops(y_mm, z_mm):
     -------
     ndarray of int
     """
-    from scipy.signal import find_peaks
-
     y, z = np.asarray(y_mm, dtype=float), np.asarray(z_mm, dtype=float)
-    peaks, _ = find_peaks(-z, prominence=HEAD_FALL_MM)
+    peaks = prominent_peaks(-z, HEAD_FALL_MM)
     tops = []
     for p in peaks:
         before, after = _falls(y, z, p, -1), _falls(y, z, p, 1)
