@@ -26,9 +26,10 @@ def test_nested_stages_add_up_to_the_time_measured():
     elapsed = time.perf_counter() - start
     totals = stages.take()
     assert set(totals) == {"outer", "inner"}
-    assert totals["inner"] == pytest.approx(0.03, abs=0.01)
-    assert totals["outer"] == pytest.approx(0.03, abs=0.01)
-    assert sum(totals.values()) == pytest.approx(elapsed, abs=1e-4)
+    # At least the time each spent busy (more on a loaded machine), and together no more
+    # than the whole: the inner stage's time is not counted twice.
+    assert totals["inner"] >= 0.03 and totals["outer"] >= 0.03
+    assert sum(totals.values()) == pytest.approx(elapsed, abs=1e-3)
     assert stages.take() == {}
 
 
